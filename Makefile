@@ -22,14 +22,14 @@ $(STAMP): $(PY) requirements-dev.txt pyproject.toml packages/*/pyproject.toml
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# pytest exit 5 means "no tests collected": reported as a failure, never as a pass.
 test: $(STAMP) lint
-	$(VENV)/bin/pytest -q
+	@$(VENV)/bin/pytest -q $(PYTEST_ARGS); rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5)" >&2; fi; exit $$rc
 
 demo: $(STAMP)
 	$(VENV)/bin/imd info
-	mkdir -p demo_out
-	$(PY) examples/001_make_example.py demo_out/example_noisy.ply
-	$(VENV)/bin/imd remesh demo_out/example_noisy.ply -o demo_out/example_remeshed.ply -r 4
+	$(PY) examples/101_icosphere_atlas.py demo_out -r 4
 
 bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

@@ -9,11 +9,16 @@ import typer
 
 app = typer.Typer(
     name="imd",
-    help="Icosahedral mesh denoising (IMD-Net): remesh, denoise, noise, dataset, train, eval, bench, repair.",
+    help="Icosahedral mesh denoising (IMD-Net) toolkit.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+@app.callback()
+def _root() -> None:
+    """Icosahedral mesh denoising (IMD-Net) toolkit. Run `imd COMMAND --help` for a command's options."""
 
 
 class UserError(Exception):

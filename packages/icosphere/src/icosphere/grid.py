@@ -35,13 +35,13 @@ def _vertices(r: int) -> np.ndarray:
     Pc = coarse[index]  # (5, Hc+2, Wc+2, 3); corners read vertex -1 but are never used below
     fine = np.zeros((C, H, W, 3))
     base = Pc[:, 1 : Hc + 1, 1 : Wc + 1]  # coarse (h, w)
-    fine[:, 0::2, 0::2] = base
-    fine[:, 1::2, 0::2] = base + Pc[:, 2 : Hc + 2, 1 : Wc + 1]  # midpoint with (h+1, w)
-    fine[:, 0::2, 1::2] = base + Pc[:, 1 : Hc + 1, 2 : Wc + 2]  # midpoint with (h, w+1)
-    fine[:, 1::2, 1::2] = base + Pc[:, 2 : Hc + 2, 2 : Wc + 2]  # midpoint with (h+1, w+1)
-    V = np.concatenate([fine.reshape(-1, 3), coarse[-2:]], axis=0)
-    V /= np.linalg.norm(V, axis=1, keepdims=True)
-    return readonly(V)
+    for (dh, dw), other in (((1, 0), Pc[:, 2 : Hc + 2, 1 : Wc + 1]),  # midpoint with (h+1, w)
+                            ((0, 1), Pc[:, 1 : Hc + 1, 2 : Wc + 2]),  # midpoint with (h, w+1)
+                            ((1, 1), Pc[:, 2 : Hc + 2, 2 : Wc + 2])):  # midpoint with (h+1, w+1)
+        mid = base + other
+        fine[:, dh::2, dw::2] = mid / np.linalg.norm(mid, axis=-1, keepdims=True)
+    fine[:, 0::2, 0::2] = base  # old vertices are kept bit-exactly (nesting identity)
+    return readonly(np.concatenate([fine.reshape(-1, 3), coarse[-2:]], axis=0))
 
 
 @lru_cache(maxsize=None)
