@@ -92,5 +92,6 @@ def test_faces_come_from_the_padding_table(r):
     C, H, W = ico.atlas_shape(r)
     c, h, w = 2, H - 1, W - 1
     p = ico.pixel_to_vertex(r)[c, h, w]
-    np.testing.assert_array_equal(F[2 * p], [index[c, h + 1, w + 1], index[c, h + 1, w + 2], index[c, h + 2, w + 2]])
-    np.testing.assert_array_equal(F[2 * p + 1], [index[c, h + 1, w + 1], index[c, h + 2, w + 2], index[c, h + 2, w + 1]])
+    at = lambda dh, dw: index[c, h + 1 + dh, w + 1 + dw]  # noqa: E731
+    np.testing.assert_array_equal(F[2 * p], [at(0, 0), at(0, 1), at(1, 1)])
+    np.testing.assert_array_equal(F[2 * p + 1], [at(0, 0), at(1, 1), at(1, 0)])
