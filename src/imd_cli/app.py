@@ -21,16 +21,6 @@ def _root() -> None:
     """Icosahedral mesh denoising (IMD-Net) toolkit. Run `imd COMMAND --help` for a command's options."""
 
 
-class UserError(Exception):
-    """A problem with the user's input: reported as one line on stderr, exit code 2."""
-
-
-def fail(message: str, code: int = 2) -> None:
-    """Print one line naming the problem to stderr and exit with ``code`` (no traceback)."""
-    typer.echo(f"imd: error: {message}", err=True)
-    raise typer.Exit(code)
-
-
 @app.command()
 def info() -> None:
     """Print versions of the packages and torch, the thread count and whether a GPU is present."""
@@ -57,6 +47,19 @@ def info() -> None:
     except ImportError:
         table.add_row("GPU", "unknown (torch not importable)")
     Console().print(table)
+
+
+# commands register after the app exists (their heavy imports happen when they run)
+from .dataset import dataset_app  # noqa: E402
+from .denoise import denoise_command  # noqa: E402
+from .remesh import remesh_command  # noqa: E402
+from .train import eval_command, train_command  # noqa: E402
+
+app.command("denoise")(denoise_command)
+app.command("remesh")(remesh_command)
+app.add_typer(dataset_app, name="dataset")
+app.command("train")(train_command)
+app.command("eval")(eval_command)
 
 
 def main() -> None:

@@ -1,0 +1,160 @@
+"""`imd dataset build`: validate, normalise and parametrize every shape once; store it as an npz."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from imdnet.io import atomic_write_bytes, load_npz, save_npz
+
+__all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FORMAT"]
+
+FORMAT = "imdnet-shape-1"
+
+
+class ShapeBuildError(ValueError):
+    """A source shape that cannot enter the dataset (the message says why)."""
+
+
+def find_meshes(sources) -> list[Path]:
+    """Mesh files named directly or found (non-recursively, sorted) in the given folders."""
+    from sphparam.io import MESH_SUFFIXES
+
+    out = []
+    for s in sources:
+        p = Path(s)
+        if p.is_dir():
+            out.extend(sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES and q.is_file()))
+        elif p.exists():
+            out.append(p)
+        else:
+            raise ShapeBuildError(f"{p}: no such file or folder")
+    return out
+
+
+def _shape_name(path: Path, taken: set) -> str:
+    name = path.stem
+    if name in taken:
+        name = f"{path.stem}-{hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:8]}"
+    taken.add(name)
+    return name
+
+
+def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
+    """Validate, normalise (bbox centre at 0, bbox diagonal 1), parametrize and remesh one shape.
+
+    Writes ``out_file`` (npz, atomic) with ``V`` (n, 3), ``F`` (m, 3), ``S`` (n, 3) the isometric spherical
+    map, ``clean`` (N_v, 3) the remeshing at ``r`` and the sparse remesh operator ``W_data/W_indices/W_indptr``
+    (CSR, shape ``(N_v, n)``), plus ``meta`` (JSON bytes). Deterministic: the same input gives identical bytes.
+
+    Raises
+    ------
+    ShapeBuildError
+        If the mesh cannot be read, is not closed genus 0, or cannot be parametrized.
+    """
+    import sphparam
+    from sphparam.io import load_mesh
+    from sphparam.remesh import remesh
+
+    path = Path(path)
+    try:
+        V, F = load_mesh(path)
+        V, F, fixes = sphparam.validate_mesh(V, F, orient=True)
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        V = (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
+        S = sphparam.parametrize(V, F, seed=seed)
+    except (ValueError, RuntimeError) as e:  # MeshIOError, MeshTopologyError, ParametrizationError
+        raise ShapeBuildError(f"{path.name}: {' '.join(str(e).split())}") from None
+    rm = remesh(V, F, S, r)
+    W = rm.weights.tocsr()
+    meta = {"format": FORMAT, "source": path.name, "r": r, "seed": seed, "vertices": len(V), "faces": len(F),
+            "flipped": bool(fixes.get("flipped")), **rm.summary()}
+    save_npz(out_file, V=V, F=F, S=S, clean=rm.vertices, W_data=W.data, W_indices=W.indices.astype(np.int64),
+             W_indptr=W.indptr.astype(np.int64), W_shape=np.array(W.shape, dtype=np.int64),
+             meta=np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8))
+    return meta
+
+
+def _is_complete(path: Path, r: int) -> bool:
+    """A stored shape is reused only if it loads and was built at this level."""
+    try:
+        meta = json.loads(load_npz(path)["meta"].tobytes())
+        return meta.get("format") == FORMAT and meta.get("r") == r
+    except Exception:  # noqa: BLE001 - any unreadable file is rebuilt
+        return False
+
+
+def _job(args):
+    src, out_file, r, seed = args
+    t = time.perf_counter()
+    try:
+        meta = build_shape(src, out_file, r, seed)
+        return {"name": Path(out_file).stem, "status": "built", "seconds": time.perf_counter() - t, **meta}
+    except ShapeBuildError as e:
+        return {"name": Path(out_file).stem, "status": "failed", "reason": str(e), "source": Path(src).name}
+
+
+def build_dataset(sources, out_dir, r: int = 6, workers: int = 1, seed: int = 0, progress=None) -> list[dict]:
+    """Build (or complete) a dataset folder from mesh files and folders of mesh files.
+
+    Shapes already present (loadable and built at this ``r``) are skipped, so a killed build is resumed by
+    running it again; every file is written atomically. Failures are recorded with their reason in
+    ``manifest.json`` and skipped.
+
+    Parameters
+    ----------
+    sources : list of str or Path
+        Mesh files and/or folders.
+    out_dir : str or Path
+        Dataset folder (created).
+    r : int
+        Icosphere level of the stored clean remeshing (training may remesh at another level).
+    workers : int
+        Parallel processes.
+    seed : int
+        Parametrization seed.
+    progress : callable, optional
+        ``progress(done, total, row)`` after each shape.
+
+    Returns
+    -------
+    rows : list of dict
+        One row per source shape: name, status (built / skipped / failed), reason or statistics.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = find_meshes(sources)
+    taken: set = set()
+    jobs, rows = [], []
+    for f in files:
+        target = out / f"{_shape_name(f, taken)}.npz"
+        if _is_complete(target, r):
+            rows.append({"name": target.stem, "status": "skipped", "source": f.name})
+        else:
+            jobs.append((str(f), str(target), r, seed))
+    total = len(files)
+    if progress:
+        for row in rows:
+            progress(len(rows), total, row)
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for row in pool.map(_job, jobs):
+                rows.append(row)
+                if progress:
+                    progress(len(rows), total, row)
+    else:
+        for job in jobs:
+            rows.append(_job(job))
+            if progress:
+                progress(len(rows), total, rows[-1])
+    rows.sort(key=lambda row: row["name"])
+    manifest = {"format": FORMAT, "r": r, "seed": seed,
+                "shapes": sorted(p.stem for p in out.glob("*.npz") if _is_complete(p, r)),
+                "failed": [{"name": x["name"], "reason": x["reason"]} for x in rows if x["status"] == "failed"]}
+    atomic_write_bytes(out / "manifest.json", (json.dumps(manifest, indent=1, sort_keys=True) + "\n").encode())
+    return rows

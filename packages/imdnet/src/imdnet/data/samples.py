@@ -1,0 +1,138 @@
+"""Training pairs made on the fly from the stored shapes: noise and rotation through the remesh operator."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from imdnet.io import load_npz
+
+__all__ = ["DenoisingSamples", "random_rotation", "split_shapes", "load_shape"]
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random rotation matrix (unit quaternion with Gaussian entries).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Q = random_rotation(np.random.default_rng(0))
+    >>> bool(np.allclose(Q @ Q.T, np.eye(3))), bool(np.isclose(np.linalg.det(Q), 1))
+    (True, True)
+    """
+    a, b, c, d = (q := rng.standard_normal(4)) / np.linalg.norm(q)
+    return np.array([[a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
+                     [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
+                     [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
+
+
+def split_shapes(names, val_fraction: float = 0.2, seed: int = 0) -> tuple[list[str], list[str]]:
+    """Split shape names (never samples) into train / validation, deterministically.
+
+    Each name is ranked by a hash of ``(seed, name)``, so adding a shape never moves the others.
+
+    Examples
+    --------
+    >>> train, val = split_shapes([f"s{i}" for i in range(10)])
+    >>> len(train), len(val), sorted(train + val) == sorted(f"s{i}" for i in range(10))
+    (8, 2, True)
+    """
+    names = sorted(set(names))
+    if not 0.0 <= val_fraction < 1.0:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    ranked = sorted(names, key=lambda n: hashlib.sha256(f"{seed}:{n}".encode()).hexdigest())
+    n_val = int(round(val_fraction * len(names)))
+    if len(names) >= 2 and val_fraction > 0:
+        n_val = min(max(n_val, 1), len(names) - 1)
+    val = sorted(ranked[:n_val])
+    return sorted(set(names) - set(val)), val
+
+
+def load_shape(path) -> dict:
+    """Load a stored shape (see :func:`imdnet.data.build_shape`)."""
+    z = load_npz(path)
+    z["meta"] = json.loads(z["meta"].tobytes())
+    return z
+
+
+class DenoisingSamples(torch.utils.data.Dataset):
+    """Noisy / clean remeshing pairs of stored shapes, generated on the fly and reproducibly.
+
+    Sample ``i`` of epoch ``e`` uses shape ``i // samples_per_shape`` and a generator seeded with
+    ``(seed, e, i)``: a noise level drawn from ``noise_levels``, Gaussian noise along the vertex normals of
+    the *input* mesh (σ = b · mean edge length), and, with ``rotate``, a uniformly random rotation of the
+    spherical map before remeshing (so the icosphere samples the surface differently every time). Noisy and
+    clean copies go through the *same* sparse remesh operator, so they correspond exactly.
+
+    Parameters
+    ----------
+    files : list of Path
+        Stored shapes (``.npz`` from :func:`imdnet.data.build_dataset`).
+    r : int
+        Icosphere level of the samples.
+    noise_levels : tuple of float
+        Noise factors ``b``.
+    samples_per_shape : int
+        Samples per shape and epoch.
+    seed : int
+    rotate : bool
+        Random rotation of the spherical map.
+    fixed : bool
+        Ignore the epoch (a validation set: the same samples every time).
+
+    Returns (per item)
+    ------------------
+    noisy, clean : (N_v, 3) float32 tensors
+    b : float tensor, the noise level
+    """
+
+    def __init__(self, files, r: int, noise_levels=(0.1, 0.2, 0.5), samples_per_shape: int = 1, seed: int = 0,
+                 rotate: bool = True, fixed: bool = False):
+        self.files = [Path(f) for f in files]
+        if not self.files:
+            raise ValueError("DenoisingSamples needs at least one stored shape")
+        self.r = int(r)
+        self.noise_levels = tuple(float(b) for b in noise_levels)
+        self.samples_per_shape = int(samples_per_shape)
+        self.seed, self.rotate, self.fixed = int(seed), bool(rotate), bool(fixed)
+        self.epoch = 0
+        self._shapes: dict[int, dict] = {}
+        self._remesher = None
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the epoch (a new draw of noise and rotations unless ``fixed``)."""
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.files) * self.samples_per_shape
+
+    def _shape(self, k: int) -> dict:
+        if k not in self._shapes:
+            self._shapes[k] = load_shape(self.files[k])
+        return self._shapes[k]
+
+    def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Sample ``i`` as float64 numpy arrays ``(noisy, clean, b)``."""
+        from imdnet.noise import gaussian_normal_noise
+        from sphparam.remesh import Remesher
+
+        if not 0 <= i < len(self):
+            raise IndexError(f"sample {i} out of range 0..{len(self) - 1}")
+        sh = self._shape(i // self.samples_per_shape)
+        rng = np.random.default_rng([self.seed, 0 if self.fixed else self.epoch, i])
+        b = float(self.noise_levels[rng.integers(len(self.noise_levels))])
+        noisy_V = gaussian_normal_noise(sh["V"], sh["F"], b, int(rng.integers(2**31)))
+        S = sh["S"] @ random_rotation(rng).T if self.rotate else sh["S"]
+        if self._remesher is None or self._remesher.r != self.r:
+            self._remesher = Remesher(self.r)
+        rm = self._remesher(sh["V"], sh["F"], S)
+        return rm.apply(noisy_V), rm.vertices, b
+
+    def __getitem__(self, i: int):
+        noisy, clean, b = self.sample(i)
+        return (torch.from_numpy(noisy.astype(np.float32)), torch.from_numpy(clean.astype(np.float32)),
+                torch.tensor(b, dtype=torch.float32))

@@ -1,0 +1,206 @@
+"""Denoising a user's mesh: validate, parametrize, remesh, one network pass, back to their vertices."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+__all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "load_default_model", "run",
+           "fit_to_normals"]
+
+#: The shipped default model (see packages/imdnet/MODEL_CARD.md).
+DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetensors"
+
+
+def load_default_model(device="cpu", r: int | None = None):
+    """The embedded default model (optionally re-instantiated at another level ``r``)."""
+    from imdnet.checkpoint import ModelFileError, load_model
+
+    if not DEFAULT_MODEL.is_file():
+        raise ModelFileError(f"the default model {DEFAULT_MODEL} is missing from this installation")
+    return _at_level(*load_model(DEFAULT_MODEL, device), r)
+
+
+def _at_level(model, info, r):
+    """The same weights on another icosphere level (the convolutions' weights do not depend on r)."""
+    if r is None or r == model.r:
+        return model, info
+    from imdnet.models import IMDNet
+
+    cfg = {**model.config(), "r": int(r)}
+    other = IMDNet(**cfg)
+    other.load_state_dict(model.state_dict())
+    return other.to(next(model.parameters()).device).eval(), {**info, "r_trained": model.r}
+
+
+@dataclass
+class DenoiseResult:
+    """Everything a denoising run produced.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64 array
+        Denoised positions of the user's vertices (their own indexing; vertices that validation dropped as
+        unreferenced are returned unchanged).
+    faces : (m, 3) int64 array
+        The user's faces.
+    icosphere_vertices : (N_v, 3) float64 array
+        The network's output on the icosphere (atlas order).
+    icosphere_faces : (20·4^r, 3) int64 array
+    remeshed : (N_v, 3) float64 array
+        The noisy remeshing the network saw.
+    seconds : dict
+        Wall time per stage.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    icosphere_vertices: np.ndarray
+    icosphere_faces: np.ndarray
+    remeshed: np.ndarray
+    r: int
+    seconds: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+
+def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # area-weighted
+    out = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(out, F[:, k], n)
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
+
+
+def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations: int,
+                   movable: np.ndarray | None = None) -> np.ndarray:
+    """Move vertices so that face normals approach ``target`` (the classic normal-integration update).
+
+    ``p_i += 1/|F(i)| · Σ_{f ∋ i} n_f (n_f · (c_f − p_i))`` (Sun et al. 2007), ``iterations`` times, with
+    ``c_f`` the current face centroids and ``n_f`` the unit target normals; only ``movable`` vertices move.
+    """
+    V = V.copy()
+    keep = None if movable is None else ~np.asarray(movable, dtype=bool)
+    count = np.bincount(F.ravel(), minlength=len(V)).astype(float)[:, None]
+    for _ in range(iterations):
+        c = V[F].mean(axis=1)  # (m, 3)
+        move = np.zeros_like(V)
+        for k in range(3):
+            d = np.einsum("ij,ij->i", target, c - V[F[:, k]])[:, None] * target
+            np.add.at(move, F[:, k], d)
+        if keep is not None:
+            move[keep] = 0.0
+        V += move / np.maximum(count, 1.0)
+    return V
+
+
+def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", refine: int = 10,
+        progress=None) -> DenoiseResult:
+    """The full pipeline; :func:`denoise` and :func:`denoise_icosphere` return parts of its result.
+
+    Back to the original connectivity, in two steps:
+
+    1. every input vertex falls in exactly one icosphere cell and is moved by the network's displacement of
+       that cell (exact for one-vertex cells, whose sample *is* the vertex; the vertices of a multi-vertex cell
+       move together by the displacement of their mean, so their noise relative to each other remains);
+    2. ``refine`` iterations of the normal-integration vertex update of the vertices in multi-vertex cells
+       towards the *denoised surface's* normals: each face's target normal is the network output's vertex
+       normal field, interpolated at the face's spherical centroid. This removes the noise that step 1 cannot
+       see (set ``refine=0`` to skip).
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        A closed genus-0 triangle mesh (validated here; an inward orientation is fixed).
+    model : IMDNet, optional
+        Defaults to the shipped model.
+    r : int, optional
+        Run the model at another icosphere level than the one it was trained at.
+    seed : int
+        Parametrization seed (the result is deterministic).
+    device : str
+        ``"cpu"`` or ``"cuda"``.
+    refine : int
+        Iterations of step 2 (normal fitting) for the original connectivity.
+    progress : callable, optional
+        ``progress(stage, fraction)``.
+    """
+    import sphparam
+    from sphparam.remesh import remesh
+
+    times: dict = {}
+    notes: list = []
+    report = progress or (lambda stage, frac: None)
+    t = time.perf_counter()
+    V_in = np.asarray(V, dtype=np.float64)
+    F_in = np.asarray(F)
+    Vc, Fc, fixes = sphparam.validate_mesh(V_in, F_in, orient=True)
+    if fixes.get("flipped"):
+        notes.append("the mesh was oriented inwards; it was processed with flipped faces")
+    if model is None:
+        model, _ = load_default_model(device, r)
+    else:
+        model, _ = _at_level(model, {}, r)
+    model = model.to(device).eval()
+    times["validate"] = time.perf_counter() - t
+    report("validate", 1.0)
+    t = time.perf_counter()
+    lo, hi = Vc.min(axis=0), Vc.max(axis=0)
+    centre, scale = (lo + hi) / 2, np.linalg.norm(hi - lo)
+    Vn = (Vc - centre) / scale
+    S = sphparam.parametrize(Vn, Fc, seed=seed, progress=lambda st, fr: report(f"parametrize ({st})", fr))
+    times["parametrize"] = time.perf_counter() - t
+    t = time.perf_counter()
+    rm = remesh(Vn, Fc, S, model.r)
+    times["remesh"] = time.perf_counter() - t
+    report("remesh", 1.0)
+    t = time.perf_counter()
+    with torch.no_grad():
+        x = torch.as_tensor(rm.vertices, dtype=torch.float32, device=device)[None]
+        y = model(x)[0].double().cpu().numpy()
+    times["network"] = time.perf_counter() - t
+    report("network", 1.0)
+    t = time.perf_counter()
+    disp = y - rm.vertices
+    out_clean = Vn + disp[rm.cell_of]
+    if refine > 0:
+        from sphparam.transfer import transfer_back
+
+        centroids = S[Fc].mean(axis=1)
+        centroids /= np.linalg.norm(centroids, axis=1, keepdims=True)
+        target = transfer_back(rm, centroids, _vertex_normals(y, rm.faces))
+        target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
+        # vertices alone in their cell already sit exactly where the network put their sample: keep them
+        out_clean = fit_to_normals(out_clean, Fc, target, refine, movable=rm.cell_count[rm.cell_of] > 1)
+    vmap = fixes["vertex_map"]
+    out = V_in.copy()
+    kept = vmap >= 0
+    out[kept] = out_clean[vmap[kept]] * scale + centre
+    times["transfer"] = time.perf_counter() - t
+    report("transfer", 1.0)
+    return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
+                         icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
+                         notes=notes)
+
+
+def denoise(V, F, model=None, **kwargs) -> np.ndarray:
+    """Denoise a closed genus-0 mesh and return its vertices in the user's own connectivity.
+
+    See :func:`run` for the pipeline and the keyword arguments.
+
+    Returns
+    -------
+    V_out : (n, 3) float64 array
+        Same indexing as ``V``; use with the same ``F``.
+    """
+    return run(V, F, model, **kwargs).vertices
+
+
+def denoise_icosphere(V, F, model=None, **kwargs) -> tuple[np.ndarray, np.ndarray]:
+    """Denoise and return the network's output mesh on the icosphere ``I_r`` ``(V_ico, F_ico)``."""
+    res = run(V, F, model, **kwargs)
+    return res.icosphere_vertices, res.icosphere_faces

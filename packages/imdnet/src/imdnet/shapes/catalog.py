@@ -1,0 +1,102 @@
+"""Fixed parts made by the project's own code: `fandisk_like` (baselines) and `example_part` (``make demo``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._primitives import _edge_for, _normalize, _segments, _solid, _to_arrays
+from .remesh import isotropic_remesh
+
+__all__ = ["fandisk_like", "example_part", "FANDISK_PLANES"]
+
+#: Unit normals of the flat faces of :func:`fandisk_like` (before normalisation, which only translates and scales).
+FANDISK_PLANES = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [0.7 / 1.0630146, 0, 0.8 / 1.0630146]],
+    dtype=np.float64,
+)
+
+
+def _remeshed(part, n_vertices: int):
+    V, F = _to_arrays(part)
+    V = _normalize(V)
+    area = float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
+    W, G = isotropic_remesh(V, F, _edge_for(area, n_vertices), iterations=5)
+    return _normalize(W), G
+
+
+def fandisk_like(n_vertices: int = 8000):
+    """A deterministic part in the spirit of the classic *fandisk*: flat faces, sharp creases, one smooth region.
+
+    A prism whose profile has a slanted roof, with a cylindrical groove cut along the roof (the smooth
+    concave region, meeting the flats in sharp creases) and a half-cylinder ridge on the top face.
+    The flat faces' normals are :data:`FANDISK_PLANES`.
+
+    Parameters
+    ----------
+    n_vertices : int
+        Approximate vertex count, 1000..50000.
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+        Vertex positions, centred, bounding-box diagonal 1.
+    F : (m, 3) int64 array
+        Triangles, counter-clockwise seen from outside; closed genus 0.
+
+    Examples
+    --------
+    >>> V, F = fandisk_like(1000)
+    >>> 800 < len(V) < 1300
+    True
+    """
+    import manifold3d as m3
+
+    if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
+        raise ValueError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+    M = m3.Manifold
+    L = 1.2 / np.sqrt(n_vertices)  # segment length guess for facet resolution (units before normalisation)
+    # profile in (x, z), extruded along y; slanted roof from (0.2, 0.9) down to (1.0, 0.2): normal (0.7, 0, 0.8),
+    # 41 deg from the top face, so that crease is sharp too
+    prof = m3.CrossSection([[(-1.0, 0.0), (1.0, 0.0), (1.0, 0.2), (0.2, 0.9), (-1.0, 0.9)]])
+    body = M.extrude(prof, 1.2).rotate([90, 0, 0]).translate([0, 0.6, 0])
+    cut = _solid("cyl", {"rad": 0.35, "h": 1.6}, L).rotate([90, 0, 0]).translate([0.85, 0.0, 0.55])
+    ridge = _solid("cyl", {"rad": 0.22, "h": 0.9}, L).rotate([90, 0, 0]).translate([-0.45, 0.0, 0.88])
+    part = (body - cut) + ridge
+    return _remeshed(part, int(n_vertices))
+
+
+def example_part(n_vertices: int = 9000):
+    """The bundled example part of ``make demo``: a filleted plate with a boss, a pocket and a chamfered block.
+
+    Parameters
+    ----------
+    n_vertices : int
+        Approximate vertex count, 1000..50000.
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+        Vertex positions, centred, bounding-box diagonal 1.
+    F : (m, 3) int64 array
+        Triangles, counter-clockwise seen from outside; closed genus 0.
+
+    Examples
+    --------
+    >>> V, F = example_part(1500)
+    >>> bool(abs(np.linalg.norm(V.max(axis=0) - V.min(axis=0)) - 1) < 1e-9)
+    True
+    """
+    import manifold3d as m3
+
+    if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
+        raise ValueError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+    M = m3.Manifold
+    L = 2.0 / np.sqrt(n_vertices)
+    plate = _solid("rbox", {"size": [2.0, 1.2, 0.35], "r": 0.08}, L)
+    boss = M.cylinder(0.45, 0.3, -1.0, _segments(0.3, L), True).translate([0.45, 0.0, 0.35])
+    cone = M.cylinder(0.25, 0.22, 0.1, _segments(0.22, L), True).translate([0.45, 0.0, 0.68])
+    block = _solid("cbox", {"size": [0.5, 0.9, 0.5], "r": 0.06}, L).translate([-0.7, 0.0, 0.35])
+    pocket = M.cube([0.3, 0.5, 0.3], True).translate([-0.05, 0.0, 0.25])
+    dimple = M.sphere(0.12, _segments(0.12, L)).translate([-0.7, 0.0, 0.62])
+    part = plate + boss + cone + block - pocket - dimple
+    return _remeshed(part, int(n_vertices))

@@ -1,0 +1,42 @@
+"""`triangle_angles`: interior angles of every triangle, the quality measure of the remeshed shapes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["triangle_angles"]
+
+
+def triangle_angles(V, F) -> np.ndarray:
+    """Interior angles of every triangle, in degrees.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    A : (m, 3) float64 array
+        ``A[f, j]`` is the angle at corner ``F[f, j]``; each row sums to 180.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> triangle_angles(np.eye(3), np.array([[0, 1, 2]])).round(6).tolist()
+    [[60.0, 60.0, 60.0]]
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise ValueError(f"V must be (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
+        raise ValueError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
+    out = np.zeros(F.shape)
+    for j in range(3):
+        u = V[F[:, (j + 1) % 3]] - V[F[:, j]]
+        w = V[F[:, (j + 2) % 3]] - V[F[:, j]]
+        out[:, j] = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w)))
+    return out

@@ -1,0 +1,223 @@
+"""Training IMD-Net: resumable, deterministic, single process or DDP (torchrun)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from imdnet.checkpoint import load_checkpoint, save_checkpoint, save_model
+from imdnet.data.samples import DenoisingSamples, split_shapes
+from imdnet.models import IMDNet
+
+__all__ = ["TrainConfig", "train", "evaluate"]
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on (saved in every checkpoint).
+
+    Defaults are the paper's: Adam, lr 4.5e-4, batch 8, 48 epochs, α = 10, r = 6, widths (28, 44, 71, 114).
+    """
+
+    data: str
+    out: str
+    r: int = 6
+    widths: tuple = (28, 44, 71, 114)
+    arch: str = "cunet"
+    epochs: int = 48
+    batch_size: int = 8
+    lr: float = 4.5e-4
+    alpha: float = 10.0
+    seed: int = 0
+    noise_levels: tuple = (0.1, 0.2, 0.5)
+    samples_per_shape: int = 4
+    val_fraction: float = 0.2
+    val_samples_per_shape: int = 3
+    rotate: bool = True
+    device: str = "cpu"
+    workers: int = 0
+    amp: bool = False
+    max_steps_per_epoch: int = 0  # 0: the whole epoch
+    shapes: list = field(default_factory=list)  # empty: every shape of the dataset
+
+    def model(self) -> IMDNet:
+        return IMDNet(r=self.r, widths=tuple(self.widths), arch=self.arch)
+
+
+def _dataset_files(cfg: TrainConfig) -> list[Path]:
+    folder = Path(cfg.data)
+    manifest = folder / "manifest.json"
+    if not manifest.is_file():
+        raise ValueError(f"{folder}: not a dataset folder (manifest.json missing; run `imd dataset build`)")
+    names = json.loads(manifest.read_text())["shapes"]
+    if cfg.shapes:
+        unknown = sorted(set(cfg.shapes) - set(names))
+        if unknown:
+            raise ValueError(f"shapes not in the dataset: {unknown}")
+        names = list(cfg.shapes)
+    if len(names) < 2:
+        raise ValueError(f"{folder}: need at least 2 shapes for a train/validation split, found {len(names)}")
+    return [folder / f"{n}.npz" for n in names]
+
+
+def _dist():
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not torch.distributed.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() and os.environ.get("IMD_DDP_BACKEND") != "gloo" else "gloo"
+        torch.distributed.init_process_group(backend=backend)
+    rank = torch.distributed.get_rank() if world > 1 else 0
+    return world, rank
+
+
+def _batches(order: np.ndarray, batch_size: int):
+    return [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
+
+
+def _collate(ds: DenoisingSamples, idx, device):
+    items = [ds[int(i)] for i in idx]
+    noisy = torch.stack([a for a, _, _ in items]).to(device)
+    clean = torch.stack([b for _, b, _ in items]).to(device)
+    level = torch.stack([c for _, _, c in items])
+    return noisy, clean, level
+
+
+@torch.no_grad()
+def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: float = 10.0, batch_size: int = 8,
+             device="cpu") -> dict:
+    """Loss, E_θ (degrees) and E_D on a sample set, overall and per noise level (remeshing domain)."""
+    from imdnet.losses import edge_topology, total_loss
+    from imdnet.metrics import angular_error, distance_error
+
+    faces = faces.to(device) if torch.is_tensor(faces) else torch.as_tensor(np.array(faces), device=device)
+    topo = edge_topology(faces)
+    was_training = model.training
+    model.eval()
+    rows = []
+    for idx in _batches(np.arange(len(ds)), batch_size):
+        noisy, clean, level = _collate(ds, idx, device)
+        pred = model(noisy)
+        loss = total_loss(pred, clean, topo, alpha).total.item()
+        ea = torch.as_tensor(angular_error(pred, clean, faces)).reshape(-1).cpu()
+        ed = torch.as_tensor(distance_error(pred, clean)).reshape(-1).cpu()
+        ea0 = torch.as_tensor(angular_error(noisy, clean, faces)).reshape(-1).cpu()
+        for k in range(len(idx)):
+            rows.append((float(level[k]), loss, float(ea[k]), float(ed[k]), float(ea0[k])))
+    model.train(was_training)
+    out = {"loss": float(np.mean([x[1] for x in rows])), "E_theta": float(np.mean([x[2] for x in rows])),
+           "E_D": float(np.mean([x[3] for x in rows])), "E_theta_noisy": float(np.mean([x[4] for x in rows])),
+           "per_level": {}}
+    for b in sorted({x[0] for x in rows}):
+        sel = [x for x in rows if x[0] == b]
+        out["per_level"][f"{b:g}"] = {"n": len(sel), "E_theta": float(np.mean([x[2] for x in sel])),
+                                      "E_D": float(np.mean([x[3] for x in sel])),
+                                      "E_theta_noisy": float(np.mean([x[4] for x in sel]))}
+    return out
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
+    """Train (or resume training) and return the final state.
+
+    Every epoch writes ``out/last/`` (model + optimizer + ``state.json``, atomically, ``state.json`` last) and,
+    when the validation loss improves, ``out/best.safetensors``. ``resume=True`` continues from
+    ``out/last`` with the same data order and samples as an uninterrupted run (all randomness is derived
+    from ``(seed, epoch, index)``).
+
+    Parameters
+    ----------
+    cfg : TrainConfig
+    resume : bool
+        Continue from ``cfg.out/last`` if it exists.
+    progress : callable, optional
+        ``progress(event: dict)`` after every step (``{"epoch", "step", "steps", "loss", "samples_per_s"}``)
+        and every epoch (``{"epoch", "val": {...}}``).
+    """
+    import icosphere
+    from imdnet.losses import edge_topology, total_loss
+
+    world, rank = _dist()
+    device = torch.device(cfg.device)
+    out = Path(cfg.out)
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    files = _dataset_files(cfg)
+    train_names, val_names = split_shapes([f.stem for f in files], cfg.val_fraction, cfg.seed)
+    by_name = {f.stem: f for f in files}
+    train_ds = DenoisingSamples([by_name[n] for n in train_names], cfg.r, cfg.noise_levels, cfg.samples_per_shape,
+                                cfg.seed, cfg.rotate)
+    val_ds = DenoisingSamples([by_name[n] for n in val_names], cfg.r, cfg.noise_levels,
+                              cfg.val_samples_per_shape, cfg.seed + 1_000_003, True, fixed=True) if val_names else None
+    torch.manual_seed(cfg.seed)
+    model = cfg.model().to(device)
+    net = model
+    if world > 1:
+        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda"
+                                                        else None)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    faces = torch.as_tensor(icosphere.icosphere(cfg.r)[1].copy(), device=device)
+    topo = edge_topology(faces)
+    state = {"epoch": -1, "step": 0, "best_val": math.inf, "history": [], "config": asdict(cfg),
+             "train_shapes": train_names, "val_shapes": val_names, "seconds": 0.0}
+    if resume and (out / "last" / "state.json").is_file():
+        state = load_checkpoint(out / "last", model, opt)
+        if state["config"].get("r") != cfg.r or list(state["config"].get("widths")) != list(cfg.widths):
+            raise ValueError(f"{out}: the checkpoint was trained with r={state['config']['r']}, widths="
+                             f"{state['config']['widths']}; start a new --out or use the same settings")
+    scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
+    for epoch in range(state["epoch"] + 1, cfg.epochs):
+        t0 = time.perf_counter()
+        train_ds.set_epoch(epoch)
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train_ds))
+        batches = _batches(order, cfg.batch_size * world)
+        if cfg.max_steps_per_epoch:
+            batches = batches[: cfg.max_steps_per_epoch]
+        model.train()
+        losses = []
+        for step, idx in enumerate(batches):
+            ts = time.perf_counter()
+            mine = idx[rank::world]
+            if len(mine) == 0:
+                continue
+            noisy, clean, _ = _collate(train_ds, mine, device)
+            opt.zero_grad(set_to_none=True)
+            with torch.autocast(device.type, enabled=scaler is not None):
+                pred = net(noisy)
+            loss = total_loss(pred.float(), clean, topo, cfg.alpha).total
+            if not torch.isfinite(loss):
+                raise RuntimeError(f"non-finite training loss at epoch {epoch}, step {step}")
+            if scaler is not None:
+                scaler.scale(loss).backward()
+                scaler.step(opt)
+                scaler.update()
+            else:
+                loss.backward()
+                opt.step()
+            losses.append(loss.item())
+            state["step"] += 1
+            if progress and rank == 0:
+                progress({"epoch": epoch, "step": step + 1, "steps": len(batches), "loss": losses[-1],
+                          "samples_per_s": len(idx) / (time.perf_counter() - ts)})
+        val = evaluate(model, val_ds, faces, cfg.alpha, cfg.batch_size, device) if val_ds is not None else None
+        state["epoch"] = epoch
+        state["seconds"] += time.perf_counter() - t0
+        state["history"].append({"epoch": epoch, "train_loss": float(np.mean(losses)) if losses else None,
+                                 "val": val, "seconds": time.perf_counter() - t0})
+        if rank == 0:
+            improved = val is not None and val["loss"] < state["best_val"]
+            if improved:
+                state["best_val"] = val["loss"]
+                state["best_epoch"] = epoch
+                save_model(out / "best.safetensors", model, {"epoch": epoch, "val": val, "config": asdict(cfg),
+                                                             "train_shapes": train_names, "val_shapes": val_names})
+            save_checkpoint(out / "last", model, opt, state)
+            if progress:
+                progress({"epoch": epoch, "val": val, "train_loss": state["history"][-1]["train_loss"]})
+    if world > 1:
+        torch.distributed.barrier()
+    return state

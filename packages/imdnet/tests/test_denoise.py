@@ -1,0 +1,77 @@
+"""Back to the user's connectivity: with a perfect denoiser (an oracle network) the output must be clean."""
+
+import numpy as np
+import pytest
+import torch
+
+import icosphere
+import sphparam
+from imdnet.denoise import denoise, denoise_icosphere, fit_to_normals, run
+from imdnet.metrics import angular_error
+from imdnet.models import IMDNet
+from imdnet.noise import gaussian_normal_noise
+from sphparam.remesh import remesh
+
+from .conftest import blob
+
+
+class Oracle(IMDNet):
+    """Returns the clean remeshing of the ground truth through the same operator the pipeline builds."""
+
+    def __init__(self, r, V_clean, F):
+        super().__init__(r=r, widths=(2, 2))
+        self.V_clean, self.F = V_clean, F
+
+    def forward(self, x):
+        # the pipeline normalises to bbox centre 0 / diagonal 1 and parametrizes that; do the same here
+        lo, hi = self.V_noisy.min(0), self.V_noisy.max(0)
+        c, s = (lo + hi) / 2, np.linalg.norm(hi - lo)
+        Vn, Fc, _ = sphparam.validate_mesh((self.V_noisy - c) / s, self.F, orient=True)
+        S = sphparam.parametrize(Vn, Fc)
+        clean = remesh(Vn, Fc, S, self.r).apply((self.V_clean - c) / s)
+        return torch.as_tensor(clean, dtype=x.dtype)[None]
+
+
+@pytest.fixture(scope="module")
+def noisy_blob():
+    V, F = blob(3, level=4)  # 2562 vertices
+    return V, F, gaussian_normal_noise(V, F, 0.3, seed=0)
+
+
+@pytest.mark.parametrize("r", [4, 5])
+def test_oracle_network_gives_a_clean_mesh_in_the_original_connectivity(noisy_blob, r):
+    V, F, noisy = noisy_blob
+    net = Oracle(r, V, F)
+    net.V_noisy = noisy
+    e_noisy = angular_error(noisy, V, F)
+    e_cells = angular_error(run(noisy, F, net, refine=0).vertices, V, F)
+    e_refined = angular_error(run(noisy, F, net, refine=10).vertices, V, F)
+    # measured (blob, 2562 vertices, b=0.3): noisy 28.5°; r=4: cells only 5.9°, + normal fitting 0.11°; r=5: exact
+    assert e_refined < 0.35 * e_noisy and e_refined <= e_cells + 1e-9, (e_noisy, e_cells, e_refined)
+    if r == 5:  # all 2562 vertices are alone in their cell: the displacement alone is exact
+        assert e_cells < 1e-3
+
+
+def test_identity_network_leaves_the_mesh_unchanged_without_refinement(noisy_blob):
+    V, F, noisy = noisy_blob
+    out = denoise(noisy, F, IMDNet(r=3, widths=(2, 2)), refine=0)  # zero head: identity
+    np.testing.assert_allclose(out, noisy, atol=1e-6)
+    Vi, Fi = denoise_icosphere(noisy, F, IMDNet(r=3, widths=(2, 2)))
+    assert Vi.shape == (icosphere.n_vertices(3), 3) and np.array_equal(Fi, icosphere.icosphere(3)[1])
+
+
+def test_fit_to_normals_recovers_a_plane_and_keeps_clean_meshes():
+    V, F = blob(1, level=3)
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    np.testing.assert_allclose(fit_to_normals(V, F, n, 5), V, atol=1e-12)  # already consistent: a fixed point
+    noisy = gaussian_normal_noise(V, F, 0.3, seed=1)
+    fitted = fit_to_normals(noisy, F, n, 20)
+    assert angular_error(fitted, V, F) < 0.5 * angular_error(noisy, V, F)
+
+
+def test_unreferenced_vertices_are_returned_unchanged(noisy_blob):
+    V, F, noisy = noisy_blob
+    extra = np.vstack([noisy, [[5.0, 5.0, 5.0]]])  # an unreferenced vertex: validation drops it
+    out = denoise(extra, F, IMDNet(r=3, widths=(2, 2)))
+    assert out.shape == extra.shape and np.array_equal(out[-1], [5.0, 5.0, 5.0])

@@ -1,0 +1,223 @@
+"""Procedural shapes: topology, determinism, triangle quality, creases, resumable dataset writing."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+import sphparam
+from imdnet.shapes import (
+    FANDISK_PLANES,
+    MIN_ANGLE,
+    blob_shape,
+    cad_shape,
+    example_part,
+    fandisk_like,
+    feature_edges,
+    isotropic_remesh,
+    ply_bytes,
+    synth_dataset,
+    triangle_angles,
+)
+from imdnet.shapes.csg import _finish
+
+
+def _independent_topology(V, F):
+    """A second, deliberately naive topology check (loops and dicts, no sphparam)."""
+    directed = {}
+    for f in F.tolist():
+        for j in range(3):
+            e = (f[j], f[(j + 1) % 3])
+            assert e not in directed, "a directed edge used twice: inconsistent winding or non-manifold"
+            directed[e] = True
+    for a, b in directed:
+        assert (b, a) in directed, "boundary edge"
+    n_edges = len(directed) // 2
+    assert len(V) - n_edges + len(F) == 2, "Euler characteristic is not 2"
+    nbr = {v: set() for v in range(len(V))}
+    for a, b in directed:
+        nbr[a].add(b)
+    seen, stack = {0}, [0]
+    while stack:
+        for w in nbr[stack.pop()]:
+            if w not in seen:
+                seen.add(w)
+                stack.append(w)
+    assert len(seen) == len(V), "more than one component"
+    vol = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6
+    assert vol > 0, "faces point inwards"
+    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    assert area.min() > 1e-6 * area.mean(), "near-zero-area face"
+
+
+@pytest.fixture(scope="module")
+def shapes():
+    return {
+        "cad0": cad_shape(0, n_vertices=1000),
+        "cad1": cad_shape(1, n_vertices=1000),
+        "blob": blob_shape(0, level=3),
+        "fandisk": fandisk_like(2500),
+        "example": example_part(1500),
+    }
+
+
+@pytest.mark.parametrize("name", ["cad0", "cad1", "blob", "fandisk", "example"])
+def test_closed_genus0_outward(shapes, name):
+    V, F = shapes[name]
+    assert V.dtype == np.float64 and F.dtype == np.int64
+    sphparam.check_mesh(V, F)
+    _independent_topology(V, F)
+    assert abs(np.linalg.norm(V.max(axis=0) - V.min(axis=0)) - 1) < 1e-9  # bbox diagonal 1
+
+
+def test_triangle_quality(shapes):
+    # measured at these sizes: CAD min angle >= 16 deg, 1st percentile of per-face min angle >= 27 deg
+    for name in ("cad0", "cad1", "fandisk", "example"):
+        A = triangle_angles(*shapes[name]).min(axis=1)
+        assert A.min() >= MIN_ANGLE, name
+        assert np.percentile(A, 1) >= 22.0, name
+        assert np.median(A) >= 45.0, name
+    assert triangle_angles(*shapes["blob"]).min() >= 25.0
+
+
+def test_density_follows_request():
+    V, _ = cad_shape(2, n_vertices=600)
+    W, _ = cad_shape(2, n_vertices=1800)
+    assert 350 < len(V) < 900 and 1200 < len(W) < 2600
+
+
+def test_deterministic_and_seed_dependent(shapes):
+    V, F = cad_shape(0, n_vertices=1000)
+    assert np.array_equal(V, shapes["cad0"][0]) and np.array_equal(F, shapes["cad0"][1])
+    assert len(V) != len(shapes["cad1"][0]) or not np.array_equal(V, shapes["cad1"][0])
+    B, G = blob_shape(0, level=3)
+    assert np.array_equal(B, shapes["blob"][0]) and np.array_equal(G, shapes["blob"][1])
+    assert not np.allclose(blob_shape(1, level=3)[0], B)
+
+
+def test_handles_and_fragments_are_rejected():
+    import manifold3d as m3
+
+    M = m3.Manifold
+    box = M.cube([1.0, 1.0, 0.4], True)
+    through = M.cylinder(1.0, 0.2, -1.0, 64, True)
+    assert _finish(box - through, 0.08, None) is None  # genus 1
+    assert _finish(box + M.cube([0.2, 0.2, 0.2], True).translate([2.0, 0, 0]), 0.08, None) is None  # 2 parts
+    V, F = _finish(box - through.translate([0, 0, 0.5]), 0.08, None)  # blind pocket: genus 0, kept
+    sphparam.check_mesh(V, F)
+
+
+def test_remesh_stays_on_surface_and_keeps_cube_edges():
+    box = trimesh.creation.box((1.0, 1.0, 1.0))
+    W, G = isotropic_remesh(np.asarray(box.vertices), np.asarray(box.faces), 0.1)
+    sphparam.check_mesh(W, G)
+    assert np.allclose(np.abs(W).max(axis=1), 0.5, atol=1e-12)  # on the cube
+    E = feature_edges(W, G, 30.0)
+    on_edge = (np.isclose(np.abs(W[E]), 0.5, atol=1e-9).sum(axis=2) >= 2).all(axis=1)
+    assert on_edge.all()  # every sharp edge lies on a cube edge ...
+    assert np.isclose(np.linalg.norm(W[E[:, 0]] - W[E[:, 1]], axis=1).sum(), 12.0)  # ... and they cover all 12
+    lengths = np.linalg.norm(W[G] - W[np.roll(G, 1, axis=1)], axis=2)
+    assert 0.7 * 0.1 < np.median(lengths) < 1.3 * 0.1
+
+
+def test_remesh_cylinder_is_close_to_input():
+    import igl
+    import manifold3d as m3
+
+    mesh = m3.Manifold.cylinder(1.0, 0.4, -1.0, 128, True).to_mesh()
+    V = np.ascontiguousarray(mesh.vert_properties[:, :3], dtype=np.float64)
+    F = np.ascontiguousarray(mesh.tri_verts, dtype=np.int64)
+    W, G = isotropic_remesh(V, F, 0.08)
+    sphparam.check_mesh(W, G)
+    d2, _, _ = igl.point_mesh_squared_distance(W, V, F)
+    assert np.sqrt(d2.max()) < 1e-9
+    rim = np.isclose(np.abs(W[:, 2]), 0.5) & np.isclose(np.hypot(W[:, 0], W[:, 1]), 0.4, atol=1e-3)
+    assert rim.sum() >= 2 * int(2 * np.pi * 0.4 / (4 / 3 * 0.08))  # both rims stay sharp and sampled
+
+
+def test_fandisk_creases_and_flats(shapes):
+    from imdnet.shapes.remesh import _unique_edges
+
+    V, F = shapes["fandisk"]
+    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    off_plane = np.degrees(np.arccos(np.clip((N @ FANDISK_PLANES.T).max(axis=1), -1, 1)))
+    # measured at 2500 vertices: 78 % of faces within 0.01 deg of a plane normal (exactly flat), 15 % curved (> 2 deg)
+    assert (off_plane < 0.01).mean() > 0.7
+    assert (off_plane > 2.0).mean() > 0.08
+    E, EF = _unique_edges(F)
+    dihedral = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N[EF[:, 0]], N[EF[:, 1]]), -1, 1)))
+    assert ((dihedral > 85) & (dihedral < 95)).sum() > 150  # measured 267: the 90 deg creases survive remeshing
+    assert ((dihedral > 35) & (dihedral < 50)).sum() > 20  # the 41 deg roof crease too
+    # no crease was blurred into a ramp of medium angles
+    assert ((dihedral > 20) & (dihedral < 35)).sum() < 0.01 * len(E)
+
+
+def test_synth_dataset_resumable(tmp_path):
+    calls = []
+
+    def gen(kind, s):
+        calls.append((kind, s))
+        return cad_shape(s, n_vertices=400) if kind == "cad" else blob_shape(s, level=2)
+
+    paths = synth_dataset(3, tmp_path, seed=5, kinds=("cad", "blob"), generate=gen)
+    assert [p.name for p in paths] == ["00000_cad.ply", "00001_blob.ply", "00002_cad.ply"]
+    assert len(calls) == 3
+    stamps = {p: p.stat().st_mtime_ns for p in paths}
+    first = {p: p.read_bytes() for p in paths}
+    assert synth_dataset(3, tmp_path, seed=5, kinds=("cad", "blob"), generate=gen) == paths
+    assert len(calls) == 3 and all(p.stat().st_mtime_ns == stamps[p] for p in paths)  # nothing rewritten
+    paths[1].unlink()
+    synth_dataset(3, tmp_path, seed=5, kinds=("cad", "blob"), generate=gen)
+    assert len(calls) == 4 and paths[1].read_bytes() == first[paths[1]]  # regenerated identically
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert [e["file"] for e in manifest["shapes"]] == [p.name for p in paths]
+    assert not list(tmp_path.glob("*.tmp"))
+    m = trimesh.load(paths[0], process=False)
+    V, F = gen("cad", manifest["shapes"][0]["seed"])
+    assert np.array_equal(np.asarray(m.vertices), V) and np.array_equal(np.asarray(m.faces), F)
+
+
+def test_ply_bytes_roundtrip(tmp_path):
+    V, F = blob_shape(3, level=1)
+    (tmp_path / "b.ply").write_bytes(ply_bytes(V, F))
+    m = trimesh.load(tmp_path / "b.ply", process=False)
+    assert np.array_equal(np.asarray(m.vertices), V) and np.array_equal(np.asarray(m.faces), F)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: cad_shape(-1), "seed"),
+        (lambda: cad_shape(0, target_edge=0.05, n_vertices=1000), "at most one"),
+        (lambda: cad_shape(0, target_edge=5.0), "target_edge"),
+        (lambda: cad_shape(0, n_vertices=10), "n_vertices"),
+        (lambda: cad_shape(0, max_tries=0), "max_tries"),
+        (lambda: blob_shape(0, level=9), "level"),
+        (lambda: blob_shape(0, amplitude=-1), "amplitude"),
+        (lambda: blob_shape(0, degree=0), "degree"),
+        (lambda: fandisk_like(10), "n_vertices"),
+        (lambda: example_part(10**6), "n_vertices"),
+        (lambda: isotropic_remesh(np.zeros((8, 3)), np.zeros((8, 3), int), -1.0), "target_edge"),
+        (lambda: isotropic_remesh(np.zeros((8, 2)), np.zeros((8, 3), int), 0.1), "V must be"),
+        (lambda: isotropic_remesh(np.zeros((8, 3)), np.full((8, 3), 9), 0.1), "F indices"),
+        (lambda: isotropic_remesh(np.eye(4, 3), np.array([[0, 1, 2]] * 4), 0.1), "closed edge-manifold"),
+        (lambda: feature_edges(np.eye(4, 3), np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]), 0.0),
+         "feature_angle"),
+        (lambda: synth_dataset(1, "/tmp/unused", kinds=("teapot",)), "kinds"),
+        (lambda: synth_dataset(-1, "/tmp/unused"), "n must"),
+        (lambda: ply_bytes(np.zeros((3, 3)), np.array([[0, 1, 3]])), "F must"),
+        (lambda: triangle_angles(np.zeros((3, 2)), np.array([[0, 1, 2]])), "V must"),
+    ],
+)
+def test_input_checks(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_dtype_check():
+    with pytest.raises(TypeError, match="integer"):
+        isotropic_remesh(np.zeros((8, 3)), np.zeros((8, 3)), 0.1)

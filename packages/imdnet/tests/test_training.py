@@ -1,0 +1,94 @@
+"""Training end to end on a tiny dataset: the loss decreases, resume = uninterrupted, DDP on CPU, files."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from imdnet.checkpoint import ModelFileError, load_model, save_model
+from imdnet.models import IMDNet
+from imdnet.training import TrainConfig, train
+
+
+def _cfg(data, out, **kw):
+    base = dict(data=str(data), out=str(out), r=2, widths=(4, 6), epochs=4, batch_size=2, lr=3e-3,
+                samples_per_shape=2, val_samples_per_shape=2, noise_levels=(0.5,), seed=0, val_fraction=0.25)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_training_reduces_the_loss_and_writes_checkpoints(tiny_dataset, tmp_path):
+    state = train(_cfg(tiny_dataset, tmp_path / "run", epochs=5))
+    losses = [h["train_loss"] for h in state["history"]]
+    assert len(losses) == 5 and losses[-1] < losses[0], losses
+    val = state["history"][-1]["val"]
+    assert set(val["per_level"]) == {"0.5"} and val["E_theta"] > 0
+    assert (tmp_path / "run" / "best.safetensors").is_file()
+    saved = json.loads((tmp_path / "run" / "last" / "state.json").read_text())
+    assert saved["epoch"] == 4 and saved["train_shapes"] and saved["val_shapes"]
+    assert not set(saved["train_shapes"]) & set(saved["val_shapes"])
+    model, info = load_model(tmp_path / "run" / "best.safetensors")
+    assert info["epoch"] == state["best_epoch"] and model.r == 2
+
+
+def test_resume_continues_exactly_like_an_uninterrupted_run(tiny_dataset, tmp_path):
+    full = train(_cfg(tiny_dataset, tmp_path / "full", epochs=3))
+    train(_cfg(tiny_dataset, tmp_path / "part", epochs=2))
+    resumed = train(_cfg(tiny_dataset, tmp_path / "part", epochs=3), resume=True)
+    assert resumed["epoch"] == 2 and resumed["step"] == full["step"]
+    a, _ = load_model(tmp_path / "full" / "last")
+    b, _ = load_model(tmp_path / "part" / "last")
+    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+        torch.testing.assert_close(x, y, rtol=0, atol=0, msg=k)
+    assert [h["train_loss"] for h in full["history"]] == [h["train_loss"] for h in resumed["history"]]
+
+
+def test_resume_with_other_settings_is_refused(tiny_dataset, tmp_path):
+    train(_cfg(tiny_dataset, tmp_path / "run", epochs=1))
+    with pytest.raises(ValueError, match="widths"):
+        train(_cfg(tiny_dataset, tmp_path / "run", epochs=2, widths=(4, 8)), resume=True)
+
+
+def test_ddp_two_cpu_processes(tiny_dataset, tmp_path):
+    out = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "IMD_DDP_BACKEND": "gloo"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29517",
+           "-m", "imd_cli", "train", str(tiny_dataset), "-o", str(out), "-r", "2", "--widths", "4,6",
+           "--epochs", "1", "--batch-size", "1", "--samples-per-shape", "2", "--noise", "0.2"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    state = json.loads((out / "last" / "state.json").read_text())
+    assert state["epoch"] == 0 and state["step"] > 0
+
+
+def test_model_file_errors(tmp_path):
+    net = IMDNet(r=2, widths=(4, 6))
+    p = tmp_path / "m.safetensors"
+    save_model(p, net, {"note": "test"})
+    model, info = load_model(p)
+    assert info == {"note": "test"}
+    raw = p.read_bytes()
+    (tmp_path / "trunc.safetensors").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ModelFileError, match="truncated or corrupted"):
+        load_model(tmp_path / "trunc.safetensors")
+    (tmp_path / "junk.safetensors").write_bytes(b"\x00" * 64)
+    with pytest.raises(ModelFileError):
+        load_model(tmp_path / "junk.safetensors")
+    with pytest.raises(ModelFileError, match="not found"):
+        load_model(tmp_path / "missing.safetensors")
+    # weights of another architecture under this config
+    other = tmp_path / "other.safetensors"
+    from imdnet.io import save_weights
+
+    save_weights(other, IMDNet(r=2, widths=(4, 8)).state_dict(), {"format": "imdnet-model-1",
+                                                                 "config": net.config(), "info": {}})
+    with pytest.raises(ModelFileError, match="shape"):
+        load_model(other)
+    # a pickle is never loaded
+    torch.save(net.state_dict(), tmp_path / "pickle.pt")
+    with pytest.raises(ModelFileError):
+        load_model(Path(tmp_path / "pickle.pt"))

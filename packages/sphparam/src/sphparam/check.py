@@ -1,0 +1,177 @@
+"""`check_mesh`: raise unless the input is a closed, manifold, outward-oriented genus-0 triangle mesh."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import MeshTopologyError, MeshTypeError
+
+__all__ = ["check_mesh"]
+
+#: A face is degenerate when its area is below this fraction of the squared bounding-box diagonal.
+DEGENERATE_AREA_TOL = 1e-14
+
+
+def check_mesh(V, F) -> None:
+    """Raise unless ``(V, F)`` is a single closed, manifold, consistently outward-oriented genus-0 mesh.
+
+    The tests run in this order and the first failure is raised; the ``test`` attribute of the
+    error names it: ``shape``, ``dtype``, ``finite``, ``index`` (checked before anything touches
+    libigl, which crashes on bad indices), ``unreferenced``, ``degenerate`` (repeated index or
+    area below ``1e-14 * bbox_diagonal**2``), ``duplicate_faces``, ``components``, ``boundary``,
+    ``nonmanifold_edges``, ``nonmanifold_vertices``, ``winding``, ``genus`` (Euler
+    characteristic ≠ 2) and ``orientation`` (negative signed volume; :func:`sphparam.validate_mesh`
+    with ``orient=True`` flips it).
+
+    Parameters
+    ----------
+    V : (n, 3) real array
+        Vertex positions.
+    F : (m, 3) integer array
+        Triangles, counter-clockwise seen from outside.
+
+    Raises
+    ------
+    MeshTopologyError
+        Naming the first failed test, with the number of offending elements (or the genus) in
+        ``count``. Dtype problems raise :class:`sphparam.errors.MeshTypeError`, which is both a
+        ``MeshTopologyError`` and a ``TypeError``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)
+    >>> F = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    >>> check_mesh(V, F)
+    >>> check_mesh(V, F[:, ::-1])
+    Traceback (most recent call last):
+    ...
+    sphparam.errors.MeshTopologyError: [orientation] faces point inwards (signed volume -2.67); \
+pass orient=True to validate_mesh to flip them
+    """
+    V, F = _check_arrays(V, F)
+    _check_faces(V, F)
+
+
+def _check_arrays(V, F) -> tuple[np.ndarray, np.ndarray]:
+    """Shape, dtype, finiteness and index-range tests; return float64 / int64 views or copies."""
+    V = np.asarray(V)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
+        raise MeshTopologyError("shape", f"V must be (n, 3) with n > 0, got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0:
+        raise MeshTopologyError("shape", f"F must be (m, 3) with m > 0, got {F.shape}")
+    if V.dtype == bool or not (np.issubdtype(V.dtype, np.floating) or np.issubdtype(V.dtype, np.integer)):
+        raise MeshTypeError("dtype", f"V must be a real (float or int) array, got dtype {V.dtype}")
+    if F.dtype == bool or not np.issubdtype(F.dtype, np.integer):
+        raise MeshTypeError("dtype", f"F must be an integer array, got dtype {F.dtype}")
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    bad = int((~np.isfinite(V)).any(axis=1).sum())
+    if bad:
+        raise MeshTopologyError("finite", f"V has {bad} vertices with NaN or inf coordinates", count=bad)
+    n = V.shape[0]
+    lo, hi = int(F.min()), int(F.max())
+    if lo < 0 or hi >= n:
+        count = int(((F < 0) | (F >= n)).sum())
+        raise MeshTopologyError(
+            "index", f"F indices must lie in [0, {n - 1}], got range [{lo}, {hi}] ({count} bad)", count=count
+        )
+    return V, np.ascontiguousarray(F, dtype=np.int64)
+
+
+def _edge_pairs(F: np.ndarray, n: int):
+    """Half-edges sorted by undirected key: order, sorted keys, start, end, unique keys, first, counts."""
+    start = F.reshape(-1)  # half-edge 3f+j goes F[f, j] -> F[f, j+1]
+    end = F[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(start, end) * n + np.maximum(start, end)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    uniq, first, counts = np.unique(ks, return_index=True, return_counts=True)
+    return order, ks, start, end, uniq, first, counts
+
+
+def _check_faces(V: np.ndarray, F: np.ndarray) -> None:
+    n, m = V.shape[0], F.shape[0]
+    used = np.zeros(n, dtype=bool)
+    used[F.reshape(-1)] = True
+    unref = int(n - used.sum())
+    if unref:
+        raise MeshTopologyError(
+            "unreferenced", f"{unref} vertices are not used by any face (validate_mesh removes them)", count=unref
+        )
+
+    repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    bbd2 = float(((V.max(axis=0) - V.min(axis=0)) ** 2).sum())
+    degenerate = repeated | (area <= DEGENERATE_AREA_TOL * bbd2)
+    count = int(degenerate.sum())
+    if count:
+        raise MeshTopologyError(
+            "degenerate", f"{count} faces are degenerate (repeated vertex or zero area)", count=count
+        )
+
+    sortedF = np.sort(F, axis=1)
+    _, inv, fcounts = np.unique(sortedF, axis=0, return_inverse=True, return_counts=True)
+    dup = int((fcounts[inv.reshape(-1)] > 1).sum())
+    if dup:
+        raise MeshTopologyError("duplicate_faces", f"{dup} faces share their vertex set with another face", count=dup)
+
+    order, ks, start, end, uniq, first, counts = _edge_pairs(F, n)
+    a, b = uniq // n, uniq % n
+    adj = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    ncomp, _ = connected_components(adj, directed=False)
+    if ncomp != 1:
+        raise MeshTopologyError("components", f"mesh has {ncomp} connected components, expected 1", count=ncomp)
+
+    nb = int((counts == 1).sum())
+    if nb:
+        raise MeshTopologyError("boundary", f"mesh is open: {nb} boundary edges", count=nb)
+    nn = int((counts > 2).sum())
+    if nn:
+        raise MeshTopologyError("nonmanifold_edges", f"{nn} edges are shared by more than two faces", count=nn)
+
+    # every undirected edge now has exactly two half-edges, adjacent in the sorted order
+    h1, h2 = order[0::2], order[1::2]
+    s1, s2 = start[h1], start[h2]
+    f1, j1, f2, j2 = h1 // 3, h1 % 3, h2 // 3, h2 % 3
+    nxt1 = 3 * f1 + (j1 + 1) % 3
+    nxt2 = 3 * f2 + (j2 + 1) % 3
+    same = s2 == s1  # the two faces traverse the edge in the same direction
+    corner_s1, corner_t1 = h1, nxt1
+    corner_s2 = np.where(same, h2, nxt2)
+    corner_t2 = np.where(same, nxt2, h2)
+    rows = np.concatenate([corner_s1, corner_t1])
+    cols = np.concatenate([corner_s2, corner_t2])
+    fan = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
+    _, label = connected_components(fan, directed=False)
+    pairs = np.unique(np.stack([F.reshape(-1), label], axis=1), axis=0)
+    fans = np.bincount(pairs[:, 0], minlength=n)
+    nv = int((fans > 1).sum())
+    if nv:
+        raise MeshTopologyError(
+            "nonmanifold_vertices", f"{nv} vertices join several fans of faces (bow-tie)", count=nv
+        )
+
+    bad = int(same.sum())
+    if bad:
+        raise MeshTopologyError("winding", f"inconsistent winding across {bad} edges", count=bad)
+
+    chi = n - len(uniq) + m
+    if chi != 2:
+        genus = (2 - chi) // 2
+        raise MeshTopologyError(
+            "genus", f"Euler characteristic {chi} != 2: the mesh has genus {genus}, expected 0", count=genus
+        )
+
+    c = V.mean(axis=0)
+    A, B, C = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
+    vol = float(np.einsum("ij,ij->i", A, np.cross(B, C)).sum() / 6.0)
+    if vol <= 0:
+        raise MeshTopologyError(
+            "orientation",
+            f"faces point inwards (signed volume {vol:.3g}); pass orient=True to validate_mesh to flip them",
+        )

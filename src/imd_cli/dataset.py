@@ -1,0 +1,77 @@
+"""`imd dataset build` and `imd dataset synth`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ._common import user_errors
+
+dataset_app = typer.Typer(help="Build training datasets.", no_args_is_help=True)
+
+
+@dataset_app.command("build")
+def build_command(
+    sources: list[Path] = typer.Argument(..., metavar="SRC...", help="Mesh files and/or folders of mesh files."),
+    out: Path = typer.Option(..., "-o", "--out", help="Dataset folder (created; existing shapes are kept)."),
+    r: int = typer.Option(6, "-r", help="Icosphere level of the stored clean remeshing."),
+    workers: int = typer.Option(1, "--workers", help="Parallel processes."),
+    seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
+) -> None:
+    """Validate, normalise and parametrize every shape once; store S and the remesh operator per shape.
+
+    Resumable: shapes already in OUT are skipped, every file is written atomically. Failures are logged with
+    their reason and skipped.
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    with user_errors():
+        from imdnet.data import build_dataset, find_meshes
+
+        if not 1 <= r <= 8:
+            raise ValueError(f"-r must be in 1..8, got {r}")
+        if workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out} exists and is not a folder")
+        n = len(find_meshes(sources))
+        if n == 0:
+            raise ValueError("no mesh files (.obj, .ply, .stl, .off) in the sources")
+
+        def progress(done, total, row):
+            mark = {"built": "built", "skipped": "kept", "failed": "FAILED"}[row["status"]]
+            extra = f": {row['reason']}" if row["status"] == "failed" else ""
+            console.print(f"[{done}/{total}] {mark} {row['name']}{extra}", highlight=False)
+
+        rows = build_dataset(sources, out, r=r, workers=workers, seed=seed, progress=progress)
+    table = Table(title=f"imd dataset build → {out}")
+    for c in ("shape", "status", "vertices", "multi cells", "seconds / reason"):
+        table.add_column(c)
+    for row in rows:
+        if row["status"] == "failed":
+            table.add_row(row["name"], "failed", "", "", row["reason"])
+        else:
+            table.add_row(row["name"], row["status"], str(row.get("vertices", "")), str(row.get("cells_multi", "")),
+                          f"{row['seconds']:.1f}" if "seconds" in row else "")
+    console.print(table)
+    counts = {s: sum(1 for x in rows if x["status"] == s) for s in ("built", "skipped", "failed")}
+    console.print(f"{counts['built']} built, {counts['skipped']} kept, {counts['failed']} failed")
+
+
+@dataset_app.command("synth")
+def synth_command(
+    n: int = typer.Argument(..., help="Number of shapes."),
+    out: Path = typer.Argument(..., help="Folder for the generated meshes (binary PLY)."),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Generate N procedural CAD-like parts and smooth blobs (closed genus 0), deterministically."""
+    with user_errors():
+        from imdnet.shapes import synth_dataset
+
+        if n < 1:
+            raise ValueError(f"N must be >= 1, got {n}")
+        paths = synth_dataset(n, out, seed=seed)
+    typer.echo(f"{len(paths)} shapes in {out}")

@@ -1,0 +1,107 @@
+"""`imd denoise`: the user's main job."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ._common import Stages, check_output_path, user_errors, write_json_atomic
+
+
+def denoise_command(
+    inp: Path = typer.Argument(..., metavar="IN", help="Noisy closed genus-0 mesh (OBJ, PLY, STL or OFF)."),
+    out: Path = typer.Option(..., "-o", "--output", help="Denoised mesh (format by extension)."),
+    model: Path = typer.Option(None, "--model", help="Model file (.safetensors); default: the shipped model."),
+    r: int = typer.Option(None, "-r", help="Icosphere level (default: the model's)."),
+    connectivity: str = typer.Option("original", "--connectivity", help="original|icosphere."),
+    render: Path = typer.Option(None, "--render", help="Write a before/after PNG here."),
+    gt: Path = typer.Option(None, "--gt", help="Ground-truth mesh (same connectivity) for errors + heat map."),
+    device: str = typer.Option("cpu", "--device", help="cpu|cuda."),
+    report: Path = typer.Option(None, "--report", help="Write timings and statistics as JSON."),
+    threads: int = typer.Option(None, "--threads", help="torch CPU threads (default: torch's)."),
+    seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
+) -> None:
+    """Denoise IN with IMD-Net and write the result in your own connectivity (or on the icosphere)."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    with user_errors():
+        import numpy as np
+        import torch
+
+        from imdnet.checkpoint import load_model
+        from imdnet.denoise import load_default_model, run
+        from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
+
+        if connectivity not in ("original", "icosphere"):
+            raise ValueError(f"--connectivity must be original or icosphere, got {connectivity!r}")
+        if device.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError("--device cuda requested but no GPU is available")
+        if r is not None and not 1 <= r <= 8:
+            raise ValueError(f"-r must be in 1..8, got {r}")
+        if threads is not None:
+            if threads < 1:
+                raise ValueError(f"--threads must be >= 1, got {threads}")
+            torch.set_num_threads(threads)
+        check_output_path(inp, out, MESH_SUFFIXES)
+        for extra in (render, report):
+            if extra is not None:
+                check_output_path(inp, extra)
+        if render is not None and render.suffix.lower() != ".png":
+            raise ValueError(f"--render must name a .png file, got {render}")
+        stages = Stages()
+        with stages("read"):
+            V, F = load_mesh(inp)
+            Vgt = None
+            if gt is not None:
+                Vgt, Fgt = load_mesh(gt)
+                if Vgt.shape != V.shape or not np.array_equal(Fgt, F):
+                    raise ValueError(f"--gt {gt} must have the same vertices count and faces as {inp}")
+        with stages("load model"):
+            net, info = load_model(model, device) if model is not None else load_default_model(device)
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
+                      transient=True) as bar:
+            task = bar.add_task("denoise", total=1.0)
+            res = run(V, F, net, r=r, seed=seed, device=device,
+                      progress=lambda st, fr: bar.update(task, completed=fr, description=st))
+        for note in res.notes:
+            console.print(f"note: {note}")
+        stages.times.update(res.seconds)
+        with stages("write"):
+            if connectivity == "original":
+                Vout, Fout = res.vertices, F
+            else:
+                Vout, Fout = res.icosphere_vertices, res.icosphere_faces
+            save_mesh(out, Vout, Fout)
+        stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
+                 "connectivity": connectivity, "seconds": {k: round(v, 4) for k, v in stages.times.items()},
+                 "seconds_total": round(stages.total, 4)}
+        if Vgt is not None:
+            from imdnet.metrics import angular_error, distance_error
+
+            stats["E_theta_noisy"] = float(angular_error(V, Vgt, F))
+            stats["E_theta"] = float(angular_error(res.vertices, Vgt, F))
+            stats["E_D_noisy"] = float(distance_error(V, Vgt))
+            stats["E_D"] = float(distance_error(res.vertices, Vgt))
+        if render is not None:
+            with stages("render"):
+                from ._render import render as render_png
+
+                panels = [{"title": "input", "V": V, "F": F}, {"title": "denoised (IMD-Net)", "V": Vout, "F": Fout}]
+                if Vgt is not None:
+                    err = np.linalg.norm(res.vertices - Vgt, axis=1)
+                    panels.append({"title": "error |v - v_gt|", "V": res.vertices, "F": F, "scalars": err,
+                                   "clim": (0.0, float(np.percentile(err, 99)) or 1.0), "scalar_title": "error"})
+                    panels.append({"title": "ground truth", "V": Vgt, "F": F})
+                stats["render_backend"] = render_png(render, panels)
+        if report is not None:
+            write_json_atomic(report, stats)
+    parts = ", ".join(f"{k} {v:.2f} s" for k, v in stages.times.items())
+    line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({connectivity}); {parts}; " \
+           f"total {stages.total:.2f} s"
+    if Vgt is not None:
+        line += f"; E_θ {stats['E_theta_noisy']:.2f}° → {stats['E_theta']:.2f}°"
+    Console().print(line, highlight=False)

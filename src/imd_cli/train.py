@@ -1,0 +1,125 @@
+"""`imd train` and `imd eval`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ._common import user_errors
+
+
+def _levels(text: str) -> tuple[float, ...]:
+    try:
+        levels = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--noise must be comma-separated numbers, got {text!r}") from None
+    if not levels or min(levels) < 0:
+        raise ValueError(f"--noise levels must be >= 0, got {text!r}")
+    return levels
+
+
+def train_command(
+    data: Path = typer.Argument(..., help="Dataset folder from `imd dataset build`."),
+    out: Path = typer.Option(..., "-o", "--out", help="Run folder: checkpoints (last/), best.safetensors."),
+    r: int = typer.Option(6, "-r", help="Icosphere level of the training samples."),
+    widths: str = typer.Option("28,44,71,114", "--widths", help="Regular features per level."),
+    arch: str = typer.Option("cunet", "--arch", help="cunet|unet|ae|convnet."),
+    epochs: int = typer.Option(48, "--epochs"),
+    batch_size: int = typer.Option(8, "--batch-size"),
+    lr: float = typer.Option(4.5e-4, "--lr"),
+    alpha: float = typer.Option(10.0, "--alpha", help="Weight of the curvature loss."),
+    noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Noise levels b (σ = b · mean edge length)."),
+    samples_per_shape: int = typer.Option(4, "--samples-per-shape"),
+    seed: int = typer.Option(0, "--seed"),
+    device: str = typer.Option("cpu", "--device", help="cpu|cuda (or cuda:N)."),
+    amp: bool = typer.Option(False, "--amp/--no-amp", help="Mixed precision (CUDA only)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last."),
+    max_steps: int = typer.Option(0, "--max-steps-per-epoch", help="Cap the steps per epoch (0: all)."),
+) -> None:
+    """Train IMD-Net (paper defaults); resumable; under torchrun it runs DDP."""
+    import os
+
+    from rich.console import Console
+
+    console = Console()
+    with user_errors():
+        import torch
+
+        from imdnet.training import TrainConfig, train
+
+        if device.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError("--device cuda requested but no GPU is available")
+        try:
+            w = tuple(int(x) for x in widths.split(","))
+        except ValueError:
+            raise ValueError(f"--widths must be comma-separated integers, got {widths!r}") from None
+        if (out / "last" / "state.json").exists() and not resume:
+            raise ValueError(f"{out} already holds a run: pass --resume to continue it, or choose a new --out")
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        dev = f"cuda:{local}" if device == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1 else device
+        cfg = TrainConfig(data=str(data), out=str(out), r=r, widths=w, arch=arch, epochs=epochs,
+                          batch_size=batch_size, lr=lr, alpha=alpha, noise_levels=_levels(noise),
+                          samples_per_shape=samples_per_shape, seed=seed, device=dev, amp=amp,
+                          max_steps_per_epoch=max_steps)
+
+        def progress(ev):
+            if "val" in ev:
+                v = ev["val"]
+                msg = f"epoch {ev['epoch']}: train loss {ev['train_loss']:.4g}"
+                if v:
+                    msg += f", val loss {v['loss']:.4g}, E_θ {v['E_theta']:.2f}° (noisy {v['E_theta_noisy']:.2f}°), " \
+                           f"E_D {v['E_D']:.3g}"
+                console.print(msg, highlight=False)
+            elif ev["step"] % 10 == 0 or ev["step"] == ev["steps"]:
+                console.print(f"  epoch {ev['epoch']} step {ev['step']}/{ev['steps']} loss {ev['loss']:.4g} "
+                              f"({ev['samples_per_s']:.2f} samples/s)", highlight=False)
+
+        state = train(cfg, resume=resume, progress=progress)
+    console.print(f"done: {state['epoch'] + 1} epochs, best val loss {state['best_val']:.4g}, "
+                  f"{state['seconds']:.0f} s of training; model: {out / 'best.safetensors'}")
+
+
+def eval_command(
+    model: Path = typer.Argument(..., metavar="CKPT", help="Model file (.safetensors) or run folder."),
+    data: Path = typer.Argument(..., help="Dataset folder."),
+    noise: str = typer.Option("0.1,0.2,0.5", "--noise"),
+    samples_per_shape: int = typer.Option(3, "--samples-per-shape"),
+    seed: int = typer.Option(12345, "--seed"),
+    split: str = typer.Option("val", "--split", help="val|train|all: shapes of the model's split, or every shape."),
+) -> None:
+    """Print E_θ / E_D per noise level on a dataset (remeshing domain)."""
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    with user_errors():
+        import icosphere
+        from imdnet.checkpoint import load_model
+        from imdnet.data import DenoisingSamples
+        from imdnet.training import evaluate
+
+        path = model / "best.safetensors" if model.is_dir() else model
+        net, info = load_model(path)
+        names = json.loads((data / "manifest.json").read_text())["shapes"] if (data / "manifest.json").is_file() \
+            else None
+        if names is None:
+            raise ValueError(f"{data}: not a dataset folder (manifest.json missing)")
+        if split != "all":
+            key = f"{split}_shapes"
+            if key not in info:
+                raise ValueError(f"the model file does not record its {split} shapes; use --split all")
+            names = [n for n in names if n in set(info[key])]
+        if not names:
+            raise ValueError("no shapes to evaluate")
+        ds = DenoisingSamples([data / f"{n}.npz" for n in names], net.r, _levels(noise), samples_per_shape, seed,
+                              True, fixed=True)
+        res = evaluate(net, ds, icosphere.icosphere(net.r)[1], 10.0)
+    table = Table(title=f"imd eval {path.name} on {len(names)} shapes ({split}), r={net.r}")
+    for c in ("noise b", "samples", "E_θ noisy (°)", "E_θ denoised (°)", "E_D denoised"):
+        table.add_column(c, justify="right")
+    for b, row in res["per_level"].items():
+        table.add_row(b, str(row["n"]), f"{row['E_theta_noisy']:.3f}", f"{row['E_theta']:.3f}", f"{row['E_D']:.3e}")
+    table.add_row("all", str(len(ds)), f"{res['E_theta_noisy']:.3f}", f"{res['E_theta']:.3f}", f"{res['E_D']:.3e}")
+    Console().print(table)
