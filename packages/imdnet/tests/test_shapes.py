@@ -74,7 +74,8 @@ def test_closed_genus0_outward(shapes, name):
 
 
 def test_triangle_quality(shapes):
-    # measured at these sizes: CAD min angle >= 16 deg, 1st percentile of per-face min angle >= 27 deg
+    # measured at these sizes (per-face smallest angle): minimum 20.3-28.5 deg, 1st percentile 24.7-39.5 deg,
+    # median 51.6-54.1 deg; blob minimum 35.4 deg
     for name in ("cad0", "cad1", "fandisk", "example"):
         A = triangle_angles(*shapes[name]).min(axis=1)
         assert A.min() >= MIN_ANGLE, name

@@ -17,10 +17,13 @@ FANDISK_PLANES = np.array(
 
 
 def _remeshed(part, n_vertices: int):
+    import sphparam
+
     V, F = _to_arrays(part)
     V = _normalize(V)
     area = float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
     W, G = isotropic_remesh(V, F, _edge_for(area, n_vertices), iterations=5)
+    sphparam.check_mesh(W, G)  # raises MeshTopologyError naming the failed test
     return _normalize(W), G
 
 
@@ -65,7 +68,7 @@ def fandisk_like(n_vertices: int = 8000):
     return _remeshed(part, int(n_vertices))
 
 
-def example_part(n_vertices: int = 9000):
+def example_part(n_vertices: int = 6000):
     """The bundled example part of ``make demo``: a filleted plate with a boss, a pocket and a chamfered block.
 
     Parameters

@@ -12,8 +12,14 @@ repeat ``iterations`` times
 Sharp features are edges whose dihedral angle exceeds ``feature_angle``. They are never flipped;
 vertices on a crease only move along the crease and are projected onto the input's crease segments;
 crease corners (vertices with one, or three and more, feature edges, or where a crease turns sharply)
-never move and are never collapsed. A final pass of Delaunay-style flips in flat and smooth regions
-raises the minimum angle.
+never move and are never collapsed (except onto a corner closer than a few percent of ``L``). Crease
+chains shorter than ``2 L`` are dropped as sliver noise of boolean output. A final pass of
+Delaunay-style flips in flat and smooth regions raises the minimum angle, and a last clean-up collapses
+edges shorter than ``L / 2`` that projection onto nearby creases may have created.
+
+What it does not guarantee: a minimum angle. Features narrower than about ``L`` (two creases closer
+than one triangle) leave slivers; :func:`imdnet.shapes.cad_shape` measures the result and rejects such
+parts. Self-intersections are not checked.
 
 Every local operation keeps a closed manifold closed and manifold and keeps its genus (collapses obey
 the link condition), so a genus-0 input gives a genus-0 output.
