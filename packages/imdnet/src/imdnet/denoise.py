@@ -65,6 +65,19 @@ class DenoiseResult:
     r: int
     seconds: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    remeshing: object = None
+    vertex_map: np.ndarray | None = None
+    centre: np.ndarray | None = None
+    scale: float = 1.0
+
+    def icosphere_of(self, V_other) -> np.ndarray:
+        """Push other positions of the user's vertices (e.g. the clean ground truth) through the same remesh
+        operator as the noisy input: the paper's protocol for comparing on the remeshing."""
+        V_other = np.asarray(V_other, dtype=np.float64)
+        kept = self.vertex_map >= 0
+        cleaned = np.zeros((int(self.vertex_map.max()) + 1, 3))
+        cleaned[self.vertex_map[kept]] = V_other[kept]
+        return self.remeshing.apply((cleaned - self.centre) / self.scale) * self.scale + self.centre
 
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -184,7 +197,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     report("transfer", 1.0)
     return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
-                         notes=notes)
+                         notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale))
 
 
 def denoise(V, F, model=None, **kwargs) -> np.ndarray:

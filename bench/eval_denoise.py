@@ -1,0 +1,77 @@
+"""Does `imd denoise` lower E_θ on noisy copies of held-out meshes, in both connectivities?
+
+For every validation shape of the model (its `val_shapes`, else every shared mesh up to --max-vertices) and every
+noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), the noisy copy is denoised with
+`imdnet.denoise.run` and compared with the clean mesh:
+  original connectivity: E_θ / E_D of the denoised user vertices vs the clean vertices;
+  icosphere: E_θ / E_D of the network output vs the clean mesh pushed through the same remesh operator
+  (the paper's protocol), against the noisy remeshing.
+Prints one row per (mesh, b) and the mean per b. Used for the MODEL_CARD.md table.
+
+Usage: python bench/eval_denoise.py [--model M] [--levels 0.1,0.2,0.5] [--seed 0] [--max-vertices 60000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from imdnet.checkpoint import load_model
+from imdnet.denoise import DEFAULT_MODEL, run
+from imdnet.metrics import angular_error, distance_error
+from imdnet.noise import gaussian_normal_noise
+from sphparam import validate_mesh
+from sphparam.io import load_mesh
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", default=str(DEFAULT_MODEL))
+    ap.add_argument("--levels", default="0.1,0.2,0.5")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-vertices", type=int, default=60_000)
+    args = ap.parse_args()
+    model, info = load_model(args.model)
+    if not (SHARED / "manifest.json").exists():
+        print(f"skipped: the shared meshes are absent ({SHARED})")
+        return
+    entries = json.loads((SHARED / "manifest.json").read_text())
+    val = set(info.get("val_shapes", []))
+    chosen = [e for e in entries if (e["name"] in val if val else e["vertices"] <= args.max_vertices)]
+    print(f"model {args.model}: r={model.r}, widths={model.widths}; {len(chosen)} held-out shared meshes")
+    print("| mesh | vertices | b | E_θ noisy | E_θ denoised | E_D noisy | E_D denoised | E_θ noisy (ico) "
+          "| E_θ denoised (ico) | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for e in chosen:
+        V, F = load_mesh(SHARED / e["file"])
+        V, F, _ = validate_mesh(V, F, orient=True)
+        for k, b in enumerate(float(x) for x in args.levels.split(",")):
+            noisy = gaussian_normal_noise(V, F, b, seed=args.seed + k)
+            res = run(noisy, F, model)
+            gt_ico = res.icosphere_of(V)
+            row = (e["name"], len(V), b, angular_error(noisy, V, F), angular_error(res.vertices, V, F),
+                   distance_error(noisy, V), distance_error(res.vertices, V),
+                   angular_error(res.remeshed, gt_ico, res.icosphere_faces),
+                   angular_error(res.icosphere_vertices, gt_ico, res.icosphere_faces), sum(res.seconds.values()))
+            rows.append(row)
+            print(f"| {row[0]} | {row[1]} | {b:g} | {row[3]:.2f} | {row[4]:.2f} | {row[5]:.2e} | {row[6]:.2e} "
+                  f"| {row[7]:.2f} | {row[8]:.2f} | {row[9]:.1f} |", flush=True)
+    print("\n| b | meshes | E_θ noisy → denoised (original) | E_θ noisy → denoised (icosphere) "
+          "| lowered in both, every mesh |")
+    print("|---|---|---|---|---|")
+    for b in sorted({r[2] for r in rows}):
+        sel = [r for r in rows if r[2] == b]
+        m = np.mean(np.array([r[3:9] for r in sel], dtype=float), axis=0)
+        ok = all(r[4] < r[3] and r[8] < r[7] for r in sel)
+        verdict = "yes" if ok else "no"
+        print(f"| {b:g} | {len(sel)} | {m[0]:.2f}° → {m[1]:.2f}° | {m[4]:.2f}° → {m[5]:.2f}° | {verdict} |")
+
+
+if __name__ == "__main__":
+    main()
