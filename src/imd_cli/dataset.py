@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import user_errors
+from ._common import fail, user_errors
 
 dataset_app = typer.Typer(help="Build training datasets.", no_args_is_help=True)
 
@@ -59,6 +59,10 @@ def build_command(
     console.print(table)
     counts = {s: sum(1 for x in rows if x["status"] == s) for s in ("built", "skipped", "failed")}
     console.print(f"{counts['built']} built, {counts['skipped']} kept, {counts['failed']} failed")
+    if counts["failed"]:
+        first = next(x for x in rows if x["status"] == "failed")
+        fail(f"{counts['failed']} of {len(rows)} shapes failed (listed in {out / 'manifest.json'}); first: "
+             f"{first['reason']}")
 
 
 @dataset_app.command("synth")

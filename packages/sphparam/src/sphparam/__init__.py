@@ -1,23 +1,35 @@
-"""sphparam: genus-0 mesh validation and bijective spherical parametrization for IMD-Net."""
+"""sphparam: genus-0 mesh validation, bijective spherical parametrization, icosphere remeshing for IMD-Net."""
 
 from .align import align
 from .check import check_mesh
 from .distortion import distortion
 from .errors import MeshTopologyError, MeshTypeError, ParametrizationError
+from .hausdorff import hausdorff
+from .io import MeshIOError, load_mesh, save_mesh
 from .parametrize import METHODS, check_sphere_map, parametrize
+from .remesh import Remesher, Remeshing, remesh
+from .transfer import transfer_back
 from .validate import validate_mesh
 
 __version__ = "0.1.0"
 
 __all__ = [
     "METHODS",
+    "MeshIOError",
     "MeshTopologyError",
     "MeshTypeError",
     "ParametrizationError",
+    "Remesher",
+    "Remeshing",
     "align",
     "check_mesh",
     "check_sphere_map",
     "distortion",
+    "hausdorff",
+    "load_mesh",
     "parametrize",
+    "remesh",
+    "save_mesh",
+    "transfer_back",
     "validate_mesh",
 ]

@@ -30,6 +30,32 @@ def _check_suffix(p: Path) -> None:
         raise MeshIOError(f"{p}: unsupported extension {p.suffix or '(none)'}, expected one of {expected}")
 
 
+def _declared_faces(p: Path) -> int | None:
+    """Face count announced by a file's header (PLY, binary STL, OFF), read without loading the mesh."""
+    suffix = p.suffix.lower()
+    with open(p, "rb") as f:
+        head = f.read(4096)
+    if suffix == ".ply" and head.startswith(b"ply"):
+        for line in head.split(b"\n"):
+            parts = line.split()
+            if len(parts) == 3 and parts[:2] == [b"element", b"face"] and parts[2].isdigit():
+                return int(parts[2])
+    elif suffix == ".stl" and not head.lstrip().lower().startswith(b"solid") and len(head) >= 84:
+        n = int.from_bytes(head[80:84], "little")
+        size = p.stat().st_size
+        if size < 84 + 50 * n:
+            raise MeshIOError(f"{p}: truncated or corrupted binary STL (header declares {n} triangles, the file "
+                              f"holds {max(size - 84, 0) // 50})")
+        return n
+    elif suffix == ".off":
+        rows = [r.split() for r in head.split(b"\n") if r.strip() and not r.startswith(b"#")]
+        if rows and rows[0][0].endswith(b"OFF"):
+            counts = rows[0][1:] if len(rows[0]) > 1 else (rows[1] if len(rows) > 1 else [])
+            if len(counts) >= 2 and counts[1].isdigit():
+                return int(counts[1])
+    return None
+
+
 def load_mesh(path, max_faces: int = MAX_FACES) -> tuple[np.ndarray, np.ndarray]:
     """Read a triangle mesh with trimesh, without any processing, and check it is a usable array pair.
 
@@ -64,6 +90,9 @@ def load_mesh(path, max_faces: int = MAX_FACES) -> tuple[np.ndarray, np.ndarray]
         raise MeshIOError(f"{p}: permission denied")
     if p.stat().st_size == 0:
         raise MeshIOError(f"{p}: empty file")
+    declared = _declared_faces(p)
+    if declared is not None and declared > max_faces:
+        raise MeshIOError(f"{p}: {declared} faces is above the limit of {max_faces}; decimate the mesh first")
     import trimesh  # heavy import, only when reading
 
     try:

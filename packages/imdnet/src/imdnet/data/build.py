@@ -127,8 +127,8 @@ def build_dataset(sources, out_dir, r: int = 6, workers: int = 1, seed: int = 0,
         One row per source shape: name, status (built / skipped / failed), reason or statistics.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     files = find_meshes(sources)
+    out.mkdir(parents=True, exist_ok=True)
     taken: set = set()
     jobs, rows = [], []
     for f in files:
@@ -153,6 +153,10 @@ def build_dataset(sources, out_dir, r: int = 6, workers: int = 1, seed: int = 0,
             if progress:
                 progress(len(rows), total, rows[-1])
     rows.sort(key=lambda row: row["name"])
+    if not any(x["status"] != "failed" for x in rows) and not (out / "manifest.json").exists():
+        if not any(out.iterdir()):
+            out.rmdir()  # nothing usable was made: leave no empty dataset behind
+        return rows
     manifest = {"format": FORMAT, "r": r, "seed": seed,
                 "shapes": sorted(p.stem for p in out.glob("*.npz") if _is_complete(p, r)),
                 "failed": [{"name": x["name"], "reason": x["reason"]} for x in rows if x["status"] == "failed"]}
