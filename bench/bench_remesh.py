@@ -66,9 +66,12 @@ def main():
             t = time.perf_counter()
             try:
                 S[m] = sphparam.parametrize(V, F, method=m)
-                status = "ok"
+                status = "bijective"
             except sphparam.ParametrizationError as e:
-                status = f"failed: {e.flips if e.flips is not None else '?'} flips"
+                # the paper's ablation remeshes with whatever map the method gives: keep the folded one
+                if getattr(e, "S", None) is not None:
+                    S[m] = e.S
+                status = f"folded: {e.flips if e.flips is not None else '?'} flips"
             tp = time.perf_counter() - t
             hs = []
             if m in S:

@@ -45,6 +45,10 @@ class TrainConfig:
     workers: int = 0
     amp: bool = False
     max_steps_per_epoch: int = 0  # 0: the whole epoch
+    # Adam is invariant to a constant loss factor except through its ε (1e-8): on bbox-normalised meshes the
+    # losses are ~1e-4 and most gradients fall below ε (measured: median 8e-9), which stalls training. The
+    # loss is multiplied by this factor for the backward pass only; every reported loss is unscaled.
+    loss_scale: float = 1e4
     shapes: list = field(default_factory=list)  # empty: every shape of the dataset
 
     def model(self) -> IMDNet:
@@ -192,11 +196,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
             if not torch.isfinite(loss):
                 raise RuntimeError(f"non-finite training loss at epoch {epoch}, step {step}")
             if scaler is not None:
-                scaler.scale(loss).backward()
+                scaler.scale(loss * cfg.loss_scale).backward()
                 scaler.step(opt)
                 scaler.update()
             else:
-                loss.backward()
+                (loss * cfg.loss_scale).backward()
                 opt.step()
             losses.append(loss.item())
             state["step"] += 1
