@@ -27,9 +27,13 @@ test: $(STAMP) lint
 	@$(VENV)/bin/pytest -q $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5)" >&2; fi; exit $$rc
 
+# The main job on the bundled example: a CAD-like part made by imdnet.shapes, with synthetic noise (b = 0.3),
+# denoised by the shipped default model; writes the mesh, a before/after PNG and a JSON report to demo_out/.
 demo: $(STAMP)
 	$(VENV)/bin/imd info
-	$(PY) examples/101_icosphere_atlas.py demo_out -r 4
+	$(PY) examples/201_noisy_example.py demo_out
+	$(VENV)/bin/imd denoise demo_out/example_noisy.ply -o demo_out/example_denoised.ply \
+		--gt demo_out/example_clean.ply --render demo_out/example_denoised.png --report demo_out/report.json
 
 bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
