@@ -80,14 +80,6 @@ class DenoiseResult:
         return self.remeshing.apply((cleaned - self.centre) / self.scale) * self.scale + self.centre
 
 
-def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # area-weighted
-    out = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(out, F[:, k], n)
-    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
-
-
 def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations: int,
                    movable: np.ndarray | None = None) -> np.ndarray:
     """Move vertices so that face normals approach ``target`` (the classic normal-integration update).
@@ -181,11 +173,12 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     disp = y - rm.vertices
     out_clean = Vn + disp[rm.cell_of]
     if refine > 0:
+        from imdnet.noise import vertex_normals
         from sphparam.transfer import transfer_back
 
         centroids = S[Fc].mean(axis=1)
         centroids /= np.linalg.norm(centroids, axis=1, keepdims=True)
-        target = transfer_back(rm, centroids, _vertex_normals(y, rm.faces))
+        target = transfer_back(rm, centroids, vertex_normals(y, rm.faces))
         target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
         # vertices alone in their cell already sit exactly where the network put their sample: keep them
         out_clean = fit_to_normals(out_clean, Fc, target, refine, movable=rm.cell_count[rm.cell_of] > 1)

@@ -16,7 +16,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["NOISE_LEVELS", "gaussian_normal_noise", "impulsive_noise", "tangential_noise"]
+__all__ = ["vertex_normals", "NOISE_LEVELS", "gaussian_normal_noise", "impulsive_noise", "tangential_noise"]
 
 #: Noise factors ``b`` of the paper's low / medium / high levels (σ = b · mean edge length).
 NOISE_LEVELS = {"low": 0.1, "medium": 0.2, "high": 0.5}
@@ -66,7 +66,7 @@ def _validate_b(b: object) -> float:
     return float(b)
 
 
-def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """(n, 3) area-weighted unit vertex normals; zero for vertices without (non-degenerate) faces."""
     c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # (m, 3), |c| = 2 · area
     N = np.zeros_like(V)
@@ -123,7 +123,7 @@ def gaussian_normal_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: ob
     V, F = _validate_mesh(V, F)
     sigma = _validate_b(b) * _mean_edge_length(V, F)
     x = np.random.default_rng(seed).normal(0.0, 1.0, size=V.shape[0]) * sigma  # (n,)
-    return V + x[:, None] * _vertex_normals(V, F)
+    return V + x[:, None] * vertex_normals(V, F)
 
 
 def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | str,
@@ -178,7 +178,7 @@ def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | st
     sign = rng.choice(np.array([-1.0, 1.0]), size=chosen.size)
     x = np.zeros(n)
     x[chosen] = sign * amplitude
-    return V + x[:, None] * _vertex_normals(V, F)
+    return V + x[:, None] * vertex_normals(V, F)
 
 
 def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object = None) -> np.ndarray:
@@ -222,6 +222,6 @@ def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object 
     V, F = _validate_mesh(V, F)
     sigma = _validate_b(b) * _mean_edge_length(V, F)
     g = np.random.default_rng(seed).normal(0.0, 1.0, size=V.shape) * sigma  # (n, 3)
-    N = _vertex_normals(V, F)
+    N = vertex_normals(V, F)
     has_normal = np.any(N != 0, axis=1, keepdims=True)
     return V + np.where(has_normal, g - np.sum(g * N, axis=1, keepdims=True) * N, 0.0)
