@@ -87,3 +87,16 @@ def test_samples_are_reproducible_and_corresponding(tiny_dataset):
     assert t_noisy.dtype.is_floating_point and t_noisy.shape == (162, 3)
     with pytest.raises(IndexError):
         ds.sample(8)
+
+
+def test_noisy_parametrization_source(tiny_dataset):
+    """The paper's protocol: the noisy copy is parametrized itself; clean and noisy still correspond."""
+    files = sorted(tiny_dataset.glob("*.npz"))[:1]
+    ds = DenoisingSamples(files, r=2, noise_levels=(0.1,), seed=2, param_source="noisy")
+    noisy, clean, _ = ds.sample(0)
+    ref = DenoisingSamples(files, r=2, noise_levels=(0.1,), seed=2)
+    noisy_ref, _, _ = ref.sample(0)
+    assert noisy.shape == clean.shape and not np.array_equal(noisy, noisy_ref)  # another map: another sampling
+    assert np.linalg.norm(noisy - clean, axis=1).mean() < 0.05
+    with pytest.raises(ValueError, match="param_source"):
+        DenoisingSamples(files, r=2, param_source="both")

@@ -78,3 +78,13 @@ def test_align_points_sphere_directions_along_the_surface(star_map):
     tip = int(np.argmax(np.linalg.norm(X, axis=1)))
     c = _principal_frame(V, F).T @ X[tip]
     assert float(A[tip] @ c / np.linalg.norm(c)) > 0.5
+
+
+def test_distortion_of_a_collapsed_face_is_infinite_not_nan():
+    V, F = icosphere(1)
+    S = V.copy()
+    a, b, c = F[0]
+    S[c] = S[b]  # face 0 has zero spherical area
+    d = distortion(V, F, S)
+    assert d["energy"] == np.inf
+    assert d["area_ratio_range"][0] == 0.0

@@ -33,11 +33,6 @@ class VertexFix(nn.Module):
     vertex_mode : {"zero", "mean"}
         ``"zero"``: 0; ``"mean"``: mean over the 5 neighbours and over the orientations.
 
-    Shapes
-    ------
-    x : (B, C, R, 5, H, W) tensor, R = 1 (scalar) or 6 (regular)
-        Returned as a new tensor of the same shape (the input is not modified).
-
     Examples
     --------
     >>> import torch
@@ -74,6 +69,17 @@ class VertexFix(nn.Module):
         return x
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply the policy to a copy of ``x``.
+
+        Parameters
+        ----------
+        x : (B, C, R, 5, H, W) tensor, R = 1 (scalar) or 6 (regular)
+
+        Returns
+        -------
+        y : (B, C, R, 5, H, W) tensor
+            ``x`` with the 10 atlas pentagon pixels replaced (``x`` itself is not modified).
+        """
         check_field(x, "x", self.r)
         return self.fix_(x.clone())
 

@@ -41,6 +41,7 @@ class TrainConfig:
     val_fraction: float = 0.2
     val_samples_per_shape: int = 3
     rotate: bool = True
+    param_source: str = "clean"  # "noisy": parametrize every noisy sample afresh (the paper's protocol)
     device: str = "cpu"
     workers: int = 0
     amp: bool = False
@@ -154,9 +155,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     train_names, val_names = split_shapes([f.stem for f in files], cfg.val_fraction, cfg.seed)
     by_name = {f.stem: f for f in files}
     train_ds = DenoisingSamples([by_name[n] for n in train_names], cfg.r, cfg.noise_levels, cfg.samples_per_shape,
-                                cfg.seed, cfg.rotate)
-    val_ds = DenoisingSamples([by_name[n] for n in val_names], cfg.r, cfg.noise_levels,
-                              cfg.val_samples_per_shape, cfg.seed + 1_000_003, True, fixed=True) if val_names else None
+                                cfg.seed, cfg.rotate, param_source=cfg.param_source)
+    val_ds = DenoisingSamples([by_name[n] for n in val_names], cfg.r, cfg.noise_levels, cfg.val_samples_per_shape,
+                              cfg.seed + 1_000_003, True, fixed=True, param_source=cfg.param_source) \
+        if val_names else None
     torch.manual_seed(cfg.seed)
     model = cfg.model().to(device)
     net = model

@@ -31,10 +31,10 @@ _CACHE = True
 
 DET_MIN = 1e-15
 #: Barriers against the degenerate configurations with ``det > 0`` that the area term cannot see:
-#: an edge approaching 180 degrees (``a.b -> -1``) and a triangle approaching a hemisphere-pair
-#: lune (``Omega -> 2 pi``). Each is ``A * BETA * (t0 - t)^2 / (t - t_min)`` beyond a threshold ``t0``
-#: (edges longer than 120 degrees, ``Omega > 1.5 pi``) and 0 otherwise, so a regular tetrahedron
-#: (edges 109.5 degrees, ``Omega = pi``), slivers and fine triangles are not affected.
+#: an edge approaching 180 degrees (``a.b -> -1``) and a triangle approaching a hemisphere
+#: (``Omega -> 2 pi``, three points on a great circle). Each is ``A * BETA * (t0 - t)^2 / (t - t_min)``
+#: beyond a threshold ``t0`` (edges longer than 120 degrees, ``Omega > 1.5 pi``) and 0 otherwise, so a
+#: regular tetrahedron (edges 109.5 degrees, ``Omega = pi``), slivers and fine triangles are not affected.
 EDGE_COS0 = -0.5
 AREA_OM0 = 1.5 * math.pi
 BETA = 1.0

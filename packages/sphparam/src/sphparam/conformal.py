@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import igl
 import numpy as np
-import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from ._sphere import face_areas, face_det
@@ -79,9 +78,7 @@ def conformal_map(V, F, *, centre: bool = True) -> np.ndarray:
     if face_det(S, F).sum() < 0:
         S[:, 0] *= -1.0
     if centre:
-        M = sp.csr_matrix((np.repeat(A / 3.0, 3), (F.reshape(-1), np.zeros(3 * len(A), dtype=np.int64))),
-                          shape=(n, 1))
-        S = mobius_centre(S, np.asarray(M.todense()).reshape(-1))
+        S = mobius_centre(S, np.bincount(F.reshape(-1), weights=np.repeat(A / 3.0, 3), minlength=n))
     return S
 
 

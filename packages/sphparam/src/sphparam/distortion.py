@@ -98,8 +98,9 @@ def distortion(V, F, S) -> dict:
     # rescale the chord triangle to the spherical area (same shape): an isometry then gives exactly 1
     chord = face_areas(S, F)
     T *= np.abs(om) / np.where(chord > 0, chord, np.inf)
-    with np.errstate(divide="ignore"):
-        energy = float((A * T * (1.0 + 1.0 / sigma**2)).sum() / (4.0 * A.sum()))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        term = np.where(sigma > 0, A * T * (1.0 + 1.0 / sigma**2), np.inf)
+        energy = float(term.sum() / (4.0 * A.sum()))
         logs = np.log(sigma)
     angd = np.degrees(np.abs(_corner_angles_sphere(S, F) - ang)).reshape(-1)
     return {

@@ -12,7 +12,7 @@ from ._sphere import face_areas, face_det, solid_angles
 from .check import _check_arrays, check_mesh
 from .errors import ParametrizationError
 
-__all__ = ["METHODS", "parametrize"]
+__all__ = ["DEGREE_TOL", "METHODS", "check_sphere_map", "parametrize"]
 
 #: The accepted values of ``method``.
 METHODS = ("isometric", "conformal", "authalic")
@@ -21,7 +21,9 @@ METHODS = ("isometric", "conformal", "authalic")
 _WEIGHTS = {"isometric": (1.0, 0.0), "authalic": (0.1, 1.0)}
 
 # ratio: global sweeps whenever #V grows by this factor; mid / final: sweeps per level / at the end;
-# nlocal: steps of each newly inserted vertex
+# coarse_sweeps: sweeps per level while #V <= coarse (cheap, and coarse levels must be well converged:
+# a crushed coarse region cannot be undone by single-vertex moves later); nlocal: steps of each
+# newly inserted vertex
 _EFFORT = {
     "normal": {"ratio": 1.3, "mid": 3, "final": 25, "nlocal": 3, "coarse": 1000, "coarse_sweeps": 20},
     "high": {"ratio": 1.15, "mid": 8, "final": 150, "nlocal": 5, "coarse": 3000, "coarse_sweeps": 50},
@@ -50,12 +52,15 @@ def parametrize(
     collapses (QEM order, rounds of independent vertices, link condition, 3-D fold check) down
     to a tetrahedron, which is put on the sphere; the collapses are undone one at a time, each
     new vertex placed inside the wedge of its parent (always feasible) and improved by a few
-    line-search steps; whenever the vertex count has grown by ``ratio`` all vertices take
-    Gauss-Seidel Armijo steps along the Riemannian gradient. Each move is accepted only if every
-    incident face keeps ``det[S_a, S_b, S_c] > 1e-15``; as ``det`` is affine along the move, no
-    face ever folds and the degree stays 1. The energy is the symmetric Dirichlet energy of the
-    surface-to-sphere map with the spherical (not chordal) triangle area, per level rescaled so
-    that both areas total 4π (``"authalic"``: a symmetric area term plus 0.1 × that energy).
+    line-search steps; whenever the vertex count has grown by 1.3× (``effort="high"``: 1.15×) all
+    vertices take Gauss-Seidel sweeps of per-vertex projected-Newton steps in the tangent plane.
+    Each move is accepted only if every incident face keeps ``det[S_a, S_b, S_c] > 1e-15``; as
+    ``det`` is affine along the move, no face ever folds and the degree stays 1. The energy is the
+    symmetric Dirichlet energy of the surface-to-sphere map with the spherical (not chordal)
+    triangle area, per level rescaled so that both areas total 4π, plus barriers against edges
+    near 180° and triangles near a hemisphere (``"authalic"``: a symmetric area term plus
+    0.1 × the Dirichlet energy). If an insertion gets stuck (never seen on the test meshes), the
+    whole hierarchy is redone once with ``effort="high"``.
     ``"conformal"`` is the FLASH-style linear conformal map with Möbius centring
     (:func:`sphparam.conformal.conformal_map`); it has no bijectivity guarantee, so it raises when
     it folds.
@@ -192,7 +197,7 @@ def _quadrics(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 def _decimate(V, F, seed):
     """Run the decimation, growing the buffers when needed. Returns the hierarchy state."""
-    n, m = V.shape[0], F.shape[0]
+    n = V.shape[0]
     maxdeg = int(np.bincount(F.reshape(-1), minlength=n).max())
     cap = max(48, maxdeg + 24)
     nmod = 8 * n + 64
@@ -215,11 +220,9 @@ def _decimate(V, F, seed):
         if status == 2:
             nmod *= 2
         elif cap < 1024:
-            cap *= 2
+            cap *= 2  # stuck: maybe only because of the valence cap
         else:
             raise ParametrizationError(f"decimation got stuck at {n - nrec} vertices")
-        if m == 0:  # pragma: no cover - guarded by check_mesh
-            break
 
 
 def _hierarchical(V, F, wsd, warea, seed, eff, progress):

@@ -83,6 +83,9 @@ class DenoisingSamples(torch.utils.data.Dataset):
         Random rotation of the spherical map.
     fixed : bool
         Ignore the epoch (a validation set: the same samples every time).
+    param_source : {"clean", "noisy"}
+        ``"clean"`` (default): the stored map of the clean shape. ``"noisy"``: parametrize every noisy copy
+        afresh, as the paper does (seconds per sample instead of milliseconds).
 
     Returns (per item)
     ------------------
@@ -91,7 +94,10 @@ class DenoisingSamples(torch.utils.data.Dataset):
     """
 
     def __init__(self, files, r: int, noise_levels=(0.1, 0.2, 0.5), samples_per_shape: int = 1, seed: int = 0,
-                 rotate: bool = True, fixed: bool = False):
+                 rotate: bool = True, fixed: bool = False, param_source: str = "clean"):
+        if param_source not in ("clean", "noisy"):
+            raise ValueError(f"param_source must be 'clean' or 'noisy', got {param_source!r}")
+        self.param_source = param_source
         self.files = [Path(f) for f in files]
         if not self.files:
             raise ValueError("DenoisingSamples needs at least one stored shape")
@@ -126,7 +132,12 @@ class DenoisingSamples(torch.utils.data.Dataset):
         rng = np.random.default_rng([self.seed, 0 if self.fixed else self.epoch, i])
         b = float(self.noise_levels[rng.integers(len(self.noise_levels))])
         noisy_V = gaussian_normal_noise(sh["V"], sh["F"], b, int(rng.integers(2**31)))
-        S = sh["S"] @ random_rotation(rng).T if self.rotate else sh["S"]
+        S = sh["S"]
+        if self.param_source == "noisy":
+            import sphparam
+
+            S = sphparam.parametrize(noisy_V, sh["F"], seed=self.seed)
+        S = S @ random_rotation(rng).T if self.rotate else S
         if self._remesher is None or self._remesher.r != self.r:
             self._remesher = Remesher(self.r)
         rm = self._remesher(sh["V"], sh["F"], S)
