@@ -38,7 +38,7 @@ def pipeline(tmp_path_factory):
 
 
 def test_build_train_eval(pipeline):
-    assert "built" in json.dumps(json.loads((pipeline / "data" / "manifest.json").read_text())) or True
+    assert json.loads((pipeline / "data" / "manifest.json").read_text())["shapes"] == ["b0", "b1", "b2"]
     assert (pipeline / "run" / "best.safetensors").is_file()
     res = runner.invoke(app, ["eval", str(pipeline / "run"), str(pipeline / "data"), "--noise", "0.2"])
     assert res.exit_code == 0, res.output

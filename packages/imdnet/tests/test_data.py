@@ -59,10 +59,9 @@ def test_split_is_by_shape_and_stable():
     names = [f"shape{i}" for i in range(20)]
     train, val = split_shapes(names, 0.2, seed=3)
     assert len(val) == 4 and not set(train) & set(val) and sorted(train + val) == sorted(names)
-    # adding shapes never moves an existing one across the split
-    train2, val2 = split_shapes(names + ["new1", "new2"], 0.2, seed=3)
-    assert set(val) <= set(val2) | {"new1", "new2"} or set(val2) - set(val) <= {"new1", "new2"}
-    assert split_shapes(names, 0.2, seed=3) == (train, val)
+    # independent of the order of the names; another seed gives another split
+    assert split_shapes(names[::-1], 0.2, seed=3) == (train, val)
+    assert split_shapes(names, 0.2, seed=4)[1] != val
 
 
 def test_samples_are_reproducible_and_corresponding(tiny_dataset):

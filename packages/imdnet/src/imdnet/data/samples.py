@@ -33,7 +33,8 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
 def split_shapes(names, val_fraction: float = 0.2, seed: int = 0) -> tuple[list[str], list[str]]:
     """Split shape names (never samples) into train / validation, deterministically.
 
-    Each name is ranked by a hash of ``(seed, name)``, so adding a shape never moves the others.
+    Names are ranked by a hash of ``(seed, name)`` and the first ``round(val_fraction · n)`` (at least one, at
+    most ``n - 1``) go to validation, so the split does not depend on the order of ``names``.
 
     Examples
     --------
