@@ -52,6 +52,11 @@ def main(levels: list[int]) -> None:
     for i, (name, _) in enumerate(TABLES):
         print(f"| {name} | " + " | ".join(f"{results[r][i][1]:.3f}" for r in levels) + " |")
     print("| **all tables** | " + " | ".join(f"**{sum(t for _, t in results[r]):.3f}**" for r in levels) + " |")
+    print("\nVoronoi cell areas (vertex_areas): sum - 4π and max/min ratio per level")
+    print("| r | sum - 4π | max/min |\n|---|---|---|")
+    for r in range(0, max(levels) + 1):
+        a = ico.vertex_areas(r)
+        print(f"| {r} | {a.sum() - 4 * 3.141592653589793:.1e} | {a.max() / a.min():.4f} |")
 
 
 if __name__ == "__main__":
