@@ -47,16 +47,40 @@ def _random_rotation(rng):
                      [2*(b*d - a*c), 2*(c*d + a*b), a*a - b*b - c*c + d*d]])
 
 
+def speed_only():
+    rm6 = Remesher(6)
+    print("## remesh speed at r=6, given S (targets: remesh <= 0.5 s, transfer_back <= 0.3 s)")
+    print("| mesh | vertices | remesh s | transfer_back s |\n|---|---|---|---|")
+    entries = json.loads((SHARED / "manifest.json").read_text())
+    for e in sorted(entries, key=lambda e: e["vertices"]):
+        if not 15_000 <= e["vertices"] <= 50_000:
+            continue
+        V, F = load_mesh(SHARED / e["file"])
+        V, F, _ = sphparam.validate_mesh(V, F, orient=True)
+        S = sphparam.parametrize(V, F)
+        rm6(V, F, S)  # warm-up
+        t = time.perf_counter()
+        rm = rm6(V, F, S)
+        a = time.perf_counter() - t
+        transfer_back(rm, S[:8], rm.vertices)
+        t = time.perf_counter()
+        transfer_back(rm, S, rm.vertices)
+        print(f"| {e['name']} | {len(V)} | {a:.3f} | {time.perf_counter() - t:.3f} |", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--meshes", type=int, default=8, help="number of shared meshes (spread over sizes)")
     ap.add_argument("--all", action="store_true", help="every shared mesh")
     ap.add_argument("--rotations", type=int, default=3)
     ap.add_argument("--samples", type=int, default=50_000, help="Hausdorff surface samples per direction")
+    ap.add_argument("--speed-only", action="store_true", help="only the speed table, on every 15k-50k mesh")
     args = ap.parse_args()
     if not (SHARED / "manifest.json").exists():
         print(f"skipped: the shared meshes are absent ({SHARED})")
         return
+    if args.speed_only:
+        return speed_only()
     remeshers = {r: Remesher(r) for r in (4, 5, 6, 7)}
     rng = np.random.default_rng(0)
     speed, levels, methods = [], [], []
