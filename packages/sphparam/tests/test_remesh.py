@@ -140,7 +140,8 @@ def test_hausdorff_against_analytic_offsets():
     Vb = V.copy()
     Vb[0] *= 1.5
     d1 = hausdorff(V, F, Vb, F, n_samples=5000)
-    assert abs(d1["b_to_a"] * diag - (1.5 - 1.0) * np.cos(0)) < 0.05 and d1["hausdorff"] >= d1["a_to_b"]
+    assert abs(d1["b_to_a"] * diag - 0.5) < 0.05  # the bump's tip is 0.5 above the sphere
+    assert d1["a_to_b"] < 0.2 * d1["b_to_a"]  # seen from A, the bump is only a small dent (measured 0.11×)
 
 
 @pytest.mark.parametrize("bad, match", [

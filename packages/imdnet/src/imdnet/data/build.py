@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imdnet.io import atomic_write_bytes, load_npz, save_npz
+from imdnet.io import atomic_write_bytes, save_npz
 
 __all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FORMAT"]
 
@@ -83,7 +83,8 @@ def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
 def _is_complete(path: Path, r: int) -> bool:
     """A stored shape is reused only if it loads and was built at this level."""
     try:
-        meta = json.loads(load_npz(path)["meta"].tobytes())
+        with np.load(path, allow_pickle=False) as z:  # reads only the small meta member, not the arrays
+            meta = json.loads(z["meta"].tobytes())
         return meta.get("format") == FORMAT and meta.get("r") == r
     except Exception:  # noqa: BLE001 - any unreadable file is rebuilt
         return False
