@@ -53,7 +53,7 @@ def main() -> None:
     from sphparam.testing import icosphere
 
     sphparam.parametrize(*icosphere(2))
-    methods = ("isometric", "conformal", "authalic")
+    methods = ("isometric", "dirichlet", "conformal", "authalic")
     cols = "".join(f" {m[:3]} t (s) | {m[:3]} flips | {m[:3]} E | {m[:3]} logA 5–95% |" for m in methods)
     print("| mesh | #V | iso CPU (s) |" + cols + " iso E < con E |")
     print("|---|---:|---:|" + "---:|---:|---:|---|" * len(methods) + "---|")

@@ -6,6 +6,7 @@ import json
 import pytest
 from typer.testing import CliRunner
 
+import sphparam
 from imd_cli.app import app
 from imdnet.checkpoint import save_model
 from imdnet.models import IMDNet
@@ -178,7 +179,7 @@ def test_ablation_subdivision_and_parametrization(setup, tmp_path):
     assert "median Hausdorff/bbox" in (tmp_path / "ablation_subdivision.md").read_text()
     res = runner.invoke(app, ["bench", str(src), "--ablation", "parametrization", "-r", "3", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert len(_csv(tmp_path / "ablation_parametrization.csv")) == 2 * 3
+    assert len(_csv(tmp_path / "ablation_parametrization.csv")) == 2 * len(sphparam.METHODS)
 
 
 def test_ablation_architecture_trains_every_variant(tmp_path):

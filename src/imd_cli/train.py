@@ -25,10 +25,14 @@ def train_command(
     r: int = typer.Option(6, "-r", help="Icosphere level of the training samples."),
     widths: str = typer.Option("28,44,71,114", "--widths", help="Regular features per level."),
     arch: str = typer.Option("cunet", "--arch", help="cunet|unet|ae|convnet."),
+    features: str = typer.Option("positions", "--features",
+                                 help="positions (paper) | laplacian (positions + their umbrella Laplacian)."),
     epochs: int = typer.Option(48, "--epochs"),
     batch_size: int = typer.Option(8, "--batch-size"),
     lr: float = typer.Option(4.5e-4, "--lr"),
     alpha: float = typer.Option(10.0, "--alpha", help="Weight of the curvature loss."),
+    loss_weighting: str = typer.Option("none", "--loss-weighting",
+                                       help="none (paper) | relative (each sample's loss / its noisy input's)."),
     noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Noise levels b (σ = b · mean edge length)."),
     samples_per_shape: int = typer.Option(4, "--samples-per-shape"),
     seed: int = typer.Option(0, "--seed"),
@@ -62,8 +66,10 @@ def train_command(
             raise ValueError(f"{out} already holds a run: pass --resume to continue it, or choose a new --out")
         local = int(os.environ.get("LOCAL_RANK", "0"))
         dev = f"cuda:{local}" if device == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1 else device
-        cfg = TrainConfig(data=str(data), out=str(out), r=r, widths=w, arch=arch, epochs=epochs,
-                          batch_size=batch_size, lr=lr, alpha=alpha, noise_levels=_levels(noise),
+        cfg = TrainConfig(data=str(data), out=str(out), r=r, widths=w, arch=arch, features=features,
+                          epochs=epochs,
+                          batch_size=batch_size, lr=lr, alpha=alpha, loss_weighting=loss_weighting,
+                          noise_levels=_levels(noise),
                           samples_per_shape=samples_per_shape, seed=seed, device=dev, amp=amp,
                           max_steps_per_epoch=max_steps, param_source=param_source,
                           init=str(init) if init is not None else "")

@@ -7,6 +7,7 @@ import icosphere
 import sphparam
 from imdnet import ablations
 from imdnet.benchmark import CellResult, bench_mesh, noisy_copy, summarize
+from imdnet.data import PARAMETRIZATION
 from imdnet.metrics import angular_error, distance_error
 from imdnet.models import IMDNet
 from sphparam.remesh import remesh
@@ -40,7 +41,7 @@ def test_scores_are_the_metrics_of_the_right_meshes(cells):
     Vn = _normalised(V)
     for b in (0.1, 0.3):
         noisy = noisy_copy(Vn, F, b, 0, "blob")
-        rm = remesh(noisy, F, sphparam.parametrize(noisy, F, seed=0), 3)
+        rm = remesh(noisy, F, sphparam.parametrize(noisy, F, method=PARAMETRIZATION, seed=0), 3)
         got = {r.method: r for r in rows if r.b == b}
         assert got["noisy"].E_theta == pytest.approx(angular_error(noisy, Vn, F), rel=1e-12)
         assert got["noisy"].E_D == pytest.approx(distance_error(noisy, Vn), rel=1e-12)

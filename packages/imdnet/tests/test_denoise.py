@@ -6,6 +6,7 @@ import torch
 
 import icosphere
 import sphparam
+from imdnet.data import PARAMETRIZATION
 from imdnet.denoise import denoise, denoise_icosphere, fit_to_normals, run
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
@@ -27,7 +28,7 @@ class Oracle(IMDNet):
         lo, hi = self.V_noisy.min(0), self.V_noisy.max(0)
         c, s = (lo + hi) / 2, np.linalg.norm(hi - lo)
         Vn, Fc, _ = sphparam.validate_mesh((self.V_noisy - c) / s, self.F, orient=True)
-        S = sphparam.parametrize(Vn, Fc)
+        S = sphparam.parametrize(Vn, Fc, method=PARAMETRIZATION)  # the pipeline's map
         clean = remesh(Vn, Fc, S, self.r).apply((self.V_clean - c) / s)
         return torch.as_tensor(clean, dtype=x.dtype)[None]
 

@@ -8,6 +8,8 @@ import pytest
 from sphparam import _kernels as K
 from sphparam.testing import icosphere, star
 
+SD = np.array([1.0, 1.0, 0.0])  # the symmetric Dirichlet weights
+
 
 def _unit(x):
     return x / np.linalg.norm(x)
@@ -31,19 +33,21 @@ def _random_face_once(rng, big):
     if np.dot(pts[0], np.cross(pts[1], pts[2])) < 0:
         pts = [pts[0], pts[2], pts[1]]
     V = rng.normal(size=(3, 3))
-    rest = np.zeros((1, 4))
-    K.face_rest(V, np.array([[0, 1, 2]]), 0, rest)
+    rest = np.zeros((1, 5))
+    K.face_rest(V, np.array([[0, 1, 2]]), 0, rest, rng.uniform(0.1, 10.0, 3))  # random curvature weights
     return pts, rest[0]
 
 
 def _reference_energy(a, b, c, rest, wsd, warea, k2):
-    """Written from the formula: E = A (wsd T (1 + r) + warea k2 (r + 1/r)), r = (k2 A / Omega)^2."""
-    A, wa, wb, wc = rest
+    """Written from the formula: E = A (wsd0 |J|^2 + st (wsd1 |J^-1|^2 + wsd2 |J^-1|^4) + warea k2 (r + 1/r)),
+    r = (k2 A / Omega)^2, |J|^2 = T, |J^-1|^2 = T r."""
+    A, wa, wb, wc, st = rest
     det = np.dot(a, np.cross(b, c))
     om = 2 * math.atan2(det, 1 + a @ b + b @ c + c @ a)
     T = wa * np.sum((c - b) ** 2) + wb * np.sum((a - c) ** 2) + wc * np.sum((b - a) ** 2)
     r = (k2 * A / om) ** 2
-    E = A * (wsd * T * (1 + r) + warea * k2 * (r + 1 / r))
+    u = T * r  # |J^-1|^2
+    E = A * (wsd[0] * T + st * (wsd[1] * u + wsd[2] * u**2) + warea * k2 * (r + 1 / r))
     return E + A * K.BETA * _reference_barrier(a, b, c, om)
 
 
@@ -59,9 +63,10 @@ def _reference_barrier(a, b, c, om):
 
 
 @pytest.mark.parametrize("big", [False, True], ids=["small", "big"])
-@pytest.mark.parametrize("weights", [(1.0, 0.0), (0.1, 1.0), (0.0, 1.0)])
+@pytest.mark.parametrize("weights", [((1.0, 1.0, 0.0), 0.0), ((0.1, 0.1, 0.0), 1.0), ((0.0, 0.0, 0.0), 1.0),
+                                     ((0.05, 1.0, 0.0), 0.0), ((0.05, 1.0, 0.3), 0.0)])
 def test_gradient_matches_finite_differences(weights, big):
-    wsd, warea = weights
+    wsd, warea = np.array(weights[0]), weights[1]
     rng = np.random.default_rng(0)
     nbarrier = 0
     for _ in range(50):
@@ -70,7 +75,7 @@ def test_gradient_matches_finite_differences(weights, big):
         nbarrier += _reference_barrier(a, b, c, om) > 0
         k2 = rng.uniform(0.5, 2.0)
         g = np.zeros(3)
-        E = K._face_energy_grad_a(a, b, c, rest[0], rest[1], rest[2], rest[3], wsd, warea, k2, g)
+        E = K._face_energy_grad_a(a, b, c, rest[0], rest[1], rest[2], rest[3], rest[4], wsd, warea, k2, g)
         assert E == pytest.approx(_reference_energy(a, b, c, rest, wsd, warea, k2), rel=1e-12)
         fd = np.zeros(3)
         h = 1e-6
@@ -89,10 +94,11 @@ def test_rest_data_is_isometric_reference():
     # T = ||J||_F^2 = 2 for a copy of the rest triangle
     rng = np.random.default_rng(1)
     V = rng.normal(size=(3, 3))
-    rest = np.zeros((1, 4))
-    A = K.face_rest(V, np.array([[0, 1, 2]]), 0, rest)
+    rest = np.zeros((1, 5))
+    A = K.face_rest(V, np.array([[0, 1, 2]]), 0, rest, np.array([1.0, 2.0, 6.0]))
     assert A == pytest.approx(0.5 * np.linalg.norm(np.cross(V[1] - V[0], V[2] - V[0])))
-    _, wa, wb, wc = rest[0]
+    _, wa, wb, wc, st = rest[0]
+    assert st == pytest.approx(3.0)  # the mean of the vertex weights
     T = wa * np.sum((V[2] - V[1]) ** 2) + wb * np.sum((V[0] - V[2]) ** 2) + wc * np.sum((V[1] - V[0]) ** 2)
     assert T == pytest.approx(2.0, rel=1e-12)
 
@@ -105,8 +111,8 @@ def _setup(V, F, S):
         for v in F[f]:
             vf[v, nvf[v]] = f
             nvf[v] += 1
-    rest = np.zeros((m, 4))
-    K.rest_all(V, F, np.ones(m, dtype=bool), rest)
+    rest = np.zeros((m, 5))
+    K.rest_all(V, F, np.ones(m, dtype=bool), rest, np.ones(n))
     return vf, nvf, rest
 
 
@@ -115,11 +121,11 @@ def test_total_energy_matches_reference_and_ring_energies():
     S = np.ascontiguousarray(V / np.linalg.norm(V, axis=1, keepdims=True))
     vf, nvf, rest = _setup(V, F, S)
     alive = np.ones(len(F), dtype=bool)
-    total = K.total_energy(S, F, alive, rest, 1.0, 0.0, 1.3)
-    ref = sum(_reference_energy(S[a], S[b], S[c], rest[f], 1.0, 0.0, 1.3) for f, (a, b, c) in enumerate(F))
+    total = K.total_energy(S, F, alive, rest, SD, 0.0, 1.3)
+    ref = sum(_reference_energy(S[a], S[b], S[c], rest[f], SD, 0.0, 1.3) for f, (a, b, c) in enumerate(F))
     assert total == pytest.approx(ref, rel=1e-12)
     # every face has three corners: the ring energies sum to 3 x the total
-    rings = sum(K._ring_energy(v, *S[v], S, F, vf, nvf, rest, 1.0, 0.0, 1.3) for v in range(len(V)))
+    rings = sum(K._ring_energy(v, *S[v], S, F, vf, nvf, rest, SD, 0.0, 1.3) for v in range(len(V)))
     assert rings == pytest.approx(3 * total, rel=1e-12)
 
 
@@ -129,10 +135,10 @@ def test_vertex_steps_decrease_energy_and_never_fold(newton):
     S = np.ascontiguousarray(V / np.linalg.norm(V, axis=1, keepdims=True))
     vf, nvf, rest = _setup(V, F, S)
     alive = np.ones(len(F), dtype=bool)
-    E0 = K.total_energy(S, F, alive, rest, 1.0, 0.0, 1.0)
+    E0 = K.total_energy(S, F, alive, rest, SD, 0.0, 1.0)
     tau = np.full(len(V), 0.05)
-    K.sweeps(5, S, F, vf, nvf, np.ones(len(V), dtype=bool), rest, 1.0, 0.0, 1.0, tau, 0.0, newton)
-    E1 = K.total_energy(S, F, alive, rest, 1.0, 0.0, 1.0)
+    K.sweeps(5, S, F, vf, nvf, np.ones(len(V), dtype=bool), rest, SD, 0.0, 1.0, tau, 0.0, newton)
+    E1 = K.total_energy(S, F, alive, rest, SD, 0.0, 1.0)
     assert E1 < 0.9 * E0
     det = np.einsum("ij,ij->i", S[F[:, 0]], np.cross(S[F[:, 1]], S[F[:, 2]]))
     assert det.min() > 0
@@ -141,7 +147,7 @@ def test_vertex_steps_decrease_energy_and_never_fold(newton):
 
 def test_energy_is_infinite_for_a_flipped_face():
     V, F = icosphere(1)
-    rest = np.zeros((len(F), 4))
-    K.rest_all(V, F, np.ones(len(F), dtype=bool), rest)
+    rest = np.zeros((len(F), 5))
+    K.rest_all(V, F, np.ones(len(F), dtype=bool), rest, np.ones(len(V)))
     a, b, c = V[F[0]]
-    assert K._face_energy(*a, *c, *b, *rest[0], 1.0, 0.0, 1.0) == np.inf
+    assert K._face_energy(*a, *c, *b, *rest[0], SD, 0.0, 1.0) == np.inf

@@ -33,7 +33,7 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("method", ["isometric", "authalic"])
+@pytest.mark.parametrize("method", ["isometric", "authalic", "dirichlet"])
 @pytest.mark.parametrize("case", list(CASES))
 def test_synthetic_bijective(case, method):
     V, F = CASES[case]()
@@ -150,18 +150,18 @@ def test_stuck_insertion_is_retried_with_high_effort(monkeypatch):
     calls = []
     original = mod._hierarchical
 
-    def flaky(V, F, wsd, warea, seed, eff, progress):
+    def flaky(V, F, wsd, warea, kpow, seed, eff, progress):
         calls.append(eff)
         if len(calls) == 1:
             raise ParametrizationError("could not place vertex 0 in the wedge of its parent")
-        return original(V, F, wsd, warea, seed, eff, progress)
+        return original(V, F, wsd, warea, kpow, seed, eff, progress)
 
     monkeypatch.setattr(mod, "_hierarchical", flaky)
     V, F = star(level=2)
     assert_bijective(parametrize(V, F), F, len(V))
     assert calls == [mod._EFFORT["normal"], mod._EFFORT["high"]]
 
-    def stuck(V, F, wsd, warea, seed, eff, progress):
+    def stuck(V, F, wsd, warea, kpow, seed, eff, progress):
         calls.append(eff)
         raise ParametrizationError("could not place vertex 0 in the wedge of its parent")
 
@@ -174,3 +174,35 @@ def test_stuck_insertion_is_retried_with_high_effort(monkeypatch):
     with pytest.raises(ParametrizationError, match="wedge"):
         parametrize(V, F, effort="high")
     assert len(calls) == 1
+
+
+def test_curvature_weights_sphere_capsule_and_flat():
+    from sphparam.parametrize import _CURV_CAP, _stretch_weights
+
+    V, F = icosphere(3)  # constant curvature: all weights 1
+    np.testing.assert_allclose(_stretch_weights(V, F, 1.0), 1.0, atol=1e-3)
+    V, F = capsule()
+    assert np.array_equal(_stretch_weights(V, F, 0.0), np.ones(len(V)))
+    w = _stretch_weights(V, F, 1.0)
+    assert w.min() >= 1 / _CURV_CAP and w.max() <= _CURV_CAP
+    # the hemispherical caps (kappa = sqrt(2)/rho) weigh more than the cylinder rims (kappa ~ 1/rho)
+    z = np.abs(V[:, 2] - V[:, 2].mean())
+    cap = w[z > z.max() - 0.25]
+    assert np.median(cap) > 1.0
+    # a cube's flat faces: curvature only along the edges and corners, weights spread over [1/cap, cap]
+    V, F = sharp_cube()
+    w = _stretch_weights(V, F, 1.0)
+    assert w.min() == pytest.approx(1 / _CURV_CAP) and w.max() > 1.0
+
+
+def test_isometric_remesh_is_closer_than_the_dirichlet_one_on_a_capsule():
+    """The stretch + curvature energy samples the long capsule better than the symmetric Dirichlet one."""
+    from sphparam.hausdorff import hausdorff
+    from sphparam.remesh import remesh
+
+    V, F = capsule()
+    h = {}
+    for method in ("isometric", "dirichlet"):
+        rm = remesh(V, F, parametrize(V, F, method=method), 4)
+        h[method] = hausdorff(V, F, rm.vertices, rm.faces, n_samples=20000)["hausdorff"]
+    assert h["isometric"] < 0.9 * h["dirichlet"], h

@@ -147,6 +147,7 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
     True
     """
     import sphparam
+    from imdnet.data import PARAMETRIZATION
     from imdnet.metrics import angular_error, distance_error
     from sphparam.remesh import remesh
 
@@ -173,7 +174,7 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
             continue
         noisy = noisy_copy(V, F, b, seed, name)
         t = time.perf_counter()
-        S = sphparam.parametrize(noisy, F, seed=seed)
+        S = sphparam.parametrize(noisy, F, method=PARAMETRIZATION, seed=seed)
         t_param = time.perf_counter() - t
         rm = remesh(noisy, F, S, r)
         clean_ico = rm.apply(V)

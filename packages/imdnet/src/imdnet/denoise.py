@@ -154,7 +154,10 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     centre, scale = (lo + hi) / 2, np.linalg.norm(hi - lo)
     Vn = (Vc - centre) / scale
     if parametrization is None:
-        S = sphparam.parametrize(Vn, Fc, seed=seed, progress=lambda st, fr: report(f"parametrize ({st})", fr))
+        from imdnet.data import PARAMETRIZATION
+
+        S = sphparam.parametrize(Vn, Fc, method=PARAMETRIZATION, seed=seed,
+                                 progress=lambda st, fr: report(f"parametrize ({st})", fr))
     else:
         S = np.asarray(parametrization, dtype=np.float64)
         if S.shape != Vc.shape or not np.all(np.abs(np.linalg.norm(S, axis=1) - 1.0) < 1e-6):

@@ -31,6 +31,7 @@ class TrainConfig:
     r: int = 6
     widths: tuple = (28, 44, 71, 114)
     arch: str = "cunet"
+    features: str = "positions"  # "laplacian": positions + their umbrella Laplacian (see IMDNet)
     epochs: int = 48
     batch_size: int = 8
     lr: float = 4.5e-4
@@ -50,11 +51,15 @@ class TrainConfig:
     # losses are ~1e-4 and most gradients fall below ε (measured: median 8e-9), which stalls training. The
     # loss is multiplied by this factor for the backward pass only; every reported loss is unscaled.
     loss_scale: float = 1e4
+    # "none": the batch mean of L_tot (paper); "relative": each sample's L_tot divided by that of its noisy input
+    # (the identity), so low-noise samples weigh as much as high-noise ones and an output worse than the input
+    # costs more than 1. Validation losses are never weighted.
+    loss_weighting: str = "none"
     shapes: list = field(default_factory=list)  # empty: every shape of the dataset
     init: str = ""  # a model file whose weights start a new run (fine-tuning, e.g. at another r)
 
     def model(self) -> IMDNet:
-        return IMDNet(r=self.r, widths=tuple(self.widths), arch=self.arch)
+        return IMDNet(r=self.r, widths=tuple(self.widths), arch=self.arch, features=self.features)
 
 
 def _dataset_files(cfg: TrainConfig) -> list[Path]:
@@ -127,6 +132,24 @@ def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: fl
     return out
 
 
+#: accepted values of ``TrainConfig.loss_weighting``
+LOSS_WEIGHTINGS = ("none", "relative")
+
+
+def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
+    """The training loss of a batch ``(B, N_v, 3)`` under ``cfg.loss_weighting`` (see :class:`TrainConfig`)."""
+    from imdnet.losses import total_loss
+
+    if cfg.loss_weighting == "none":
+        return total_loss(pred, clean, topo, cfg.alpha).total
+    per = []
+    for p, x, c in zip(pred, noisy, clean):
+        with torch.no_grad():
+            ref = total_loss(x.float(), c, topo, cfg.alpha).total.clamp_min(torch.finfo(torch.float32).tiny)
+        per.append(total_loss(p, c, topo, cfg.alpha).total / ref)
+    return torch.stack(per).mean()
+
+
 def _init_from(model: IMDNet, cfg: TrainConfig) -> None:
     """Start from another model's weights: same architecture and widths, any level (the weights do not
     depend on r). A resumed run then overwrites them with its checkpoint."""
@@ -134,9 +157,10 @@ def _init_from(model: IMDNet, cfg: TrainConfig) -> None:
 
     other, _ = load_model(cfg.init)
     if other.arch != model.arch or tuple(other.widths) != tuple(model.widths) or \
-            other.in_channels != model.in_channels:
-        raise ModelFileError(f"--init {cfg.init}: its model is arch={other.arch}, widths={tuple(other.widths)}; "
-                             f"this run needs arch={model.arch}, widths={tuple(model.widths)}")
+            other.in_channels != model.in_channels or other.features != model.features:
+        raise ModelFileError(f"--init {cfg.init}: its model is arch={other.arch}, widths={tuple(other.widths)}, "
+                             f"features={other.features}; this run needs arch={model.arch}, "
+                             f"widths={tuple(model.widths)}, features={model.features}")
     model.load_state_dict(other.state_dict())
 
 
@@ -158,8 +182,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         and every epoch (``{"epoch", "val": {...}}``).
     """
     import icosphere
-    from imdnet.losses import edge_topology, total_loss
+    from imdnet.losses import edge_topology
 
+    if cfg.loss_weighting not in LOSS_WEIGHTINGS:
+        raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {cfg.loss_weighting!r}")
     world, rank = _dist()
     device = torch.device(cfg.device)
     out = Path(cfg.out)
@@ -187,10 +213,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     state = {"epoch": -1, "step": 0, "best_val": math.inf, "history": [], "config": asdict(cfg),
              "train_shapes": train_names, "val_shapes": val_names, "seconds": 0.0}
     if resume and (out / "last" / "state.json").is_file():
+        saved = json.loads((out / "last" / "state.json").read_text())["config"]
+        was = (saved.get("r"), list(saved.get("widths", [])), saved.get("features", "positions"))
+        if was != (cfg.r, list(cfg.widths), cfg.features):
+            raise ValueError(f"{out}: the checkpoint was trained with r={was[0]}, widths={was[1]}, "
+                             f"features={was[2]}; start a new --out or use the same settings")
         state = load_checkpoint(out / "last", model, opt)
-        if state["config"].get("r") != cfg.r or list(state["config"].get("widths")) != list(cfg.widths):
-            raise ValueError(f"{out}: the checkpoint was trained with r={state['config']['r']}, widths="
-                             f"{state['config']['widths']}; start a new --out or use the same settings")
     scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
     for epoch in range(state["epoch"] + 1, cfg.epochs):
         t0 = time.perf_counter()
@@ -210,7 +238,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
             opt.zero_grad(set_to_none=True)
             with torch.autocast(device.type, enabled=scaler is not None):
                 pred = net(noisy)
-            loss = total_loss(pred.float(), clean, topo, cfg.alpha).total
+            loss = _weighted_loss(pred.float(), noisy, clean, topo, cfg)
             if not torch.isfinite(loss):
                 raise RuntimeError(f"non-finite training loss at epoch {epoch}, step {step}")
             if scaler is not None:

@@ -10,12 +10,15 @@ Data layout shared by all kernels:
   of the edge opposite corner ``i``;
 * ``S`` (n, 3) float64 unit vectors.
 
-Per-face energy with ``r = k2^2 A^2 / Omega^2`` (squared inverse area ratio, ``k2 = 4 pi / A_level``)::
+Per-face energy with ``r = k2^2 A^2 / Omega^2`` (squared inverse area ratio, ``k2 = 4 pi / A_level``),
+``u = T r`` (``= |J^-1|^2``, the stretch of the sphere-to-surface map) and ``st`` the face's curvature weight
+(``rest[f, 4]``)::
 
-    E = A * (wsd * T * (1 + r) + warea * k2 * (r + 1 / r))
+    E = A * (wsd[0] * T + st * u * (wsd[1] + wsd[2] * u) + warea * k2 * (r + 1 / r))
 
-``wsd = 1, warea = 0`` is the symmetric Dirichlet energy with the spherical area ``Omega`` (isometric);
-a small ``wsd`` plus ``warea = 1`` is the area-dominated (authalic) variant. ``E = inf`` when
+``wsd = (1, 1, 0), st = 1, warea = 0`` is the symmetric Dirichlet energy with the spherical area ``Omega``;
+``wsd = (0.05, 1, q)`` with curvature weights the sampling-aware "isometric" energy; a small ``wsd`` plus
+``warea = 1`` the area-dominated (authalic) variant. ``E = inf`` when
 ``det[a, b, c] <= DET_MIN``, plus barriers against edges near 180 degrees and
 ``Omega`` near 2 pi (see ``_barrier``).
 """
@@ -103,7 +106,7 @@ def _vf_add(vf, nvf, v, f):
 
 
 @nb.njit(cache=_CACHE)
-def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, wsd, warea, k2):
+def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, st, wsd, warea, k2):
     det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
     if det <= DET_MIN:
         return np.inf
@@ -114,13 +117,14 @@ def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, wsd, warea, 
     eb = (ax - cx) ** 2 + (ay - cy) ** 2 + (az - cz) ** 2
     ec = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
     T = wa * ea + wb * eb + wc * ec
-    E = A * (wsd * T * (1.0 + r) + warea * k2 * (r + 1.0 / r))
+    u = T * r
+    E = A * (T * wsd[0] + st * u * (wsd[1] + wsd[2] * u) + warea * k2 * (r + 1.0 / r))
     return E + A * BETA * _barrier(ax * bx + ay * by + az * bz, bx * cx + by * cy + bz * cz,
                                    cx * ax + cy * ay + cz * az, om)
 
 
 @nb.njit(cache=_CACHE)
-def _face_energy_grad_a(a, b, c, A, wa, wb, wc, wsd, warea, k2, g):
+def _face_energy_grad_a(a, b, c, A, wa, wb, wc, st, wsd, warea, k2, g):
     """Energy of face (a, b, c) and its gradient w.r.t. ``a`` (added into ``g``)."""
     ax, ay, az = a[0], a[1], a[2]
     bx, by, bz = b[0], b[1], b[2]
@@ -138,14 +142,17 @@ def _face_energy_grad_a(a, b, c, A, wa, wb, wc, wsd, warea, k2, g):
     eb = (ax - cx) ** 2 + (ay - cy) ** 2 + (az - cz) ** 2
     ec = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
     T = wa * ea + wb * eb + wc * ec
-    E = A * (wsd * T * (1.0 + r) + warea * k2 * (r + 1.0 / r))
-    dE_dom = A * (wsd * T * (-2.0 * r / om) + warea * k2 * (-2.0 * r / om + 2.0 / (r * om)))
+    u = T * r
+    E = A * (T * wsd[0] + st * u * (wsd[1] + wsd[2] * u) + warea * k2 * (r + 1.0 / r))
+    # dE/du = A st (wsd1 + 2 wsd2 u); du/dT = r, du/dom = T dr/dom = -2 u / om
+    dE_du = A * st * (wsd[1] + 2.0 * wsd[2] * u)
+    dE_dom = dE_du * (-2.0 * u / om) + A * warea * k2 * (-2.0 * r / om + 2.0 / (r * om))
     q = 2.0 / (det * det + den * den)
     sx, sy, sz = bx + cx, by + cy, bz + cz
     dox = q * (den * bcx - det * sx)
     doy = q * (den * bcy - det * sy)
     doz = q * (den * bcz - det * sz)
-    fT = A * wsd * (1.0 + r) * 2.0
+    fT = (A * wsd[0] + dE_du * r) * 2.0
     g[0] += fT * (wb * (ax - cx) + wc * (ax - bx)) + dE_dom * dox
     g[1] += fT * (wb * (ay - cy) + wc * (ay - by)) + dE_dom * doy
     g[2] += fT * (wb * (az - cz) + wc * (az - bz)) + dE_dom * doz
@@ -175,7 +182,7 @@ def _ring_energy(v, px, py, pz, S, F, vf, nvf, rest, wsd, warea, k2):
         c = F[f, jc]
         e = _face_energy(
             px, py, pz, S[b, 0], S[b, 1], S[b, 2], S[c, 0], S[c, 1], S[c, 2],
-            rest[f, 0], rest[f, 1 + j], rest[f, 1 + jb], rest[f, 1 + jc], wsd, warea, k2,
+            rest[f, 0], rest[f, 1 + j], rest[f, 1 + jb], rest[f, 1 + jc], rest[f, 4], wsd, warea, k2,
         )
         if e == np.inf:
             return np.inf
@@ -196,7 +203,7 @@ def _ring_grad(v, S, F, vf, nvf, rest, wsd, warea, k2, g):
         jc = (j + 2) % 3
         E += _face_energy_grad_a(
             S[v], S[F[f, jb]], S[F[f, jc]], rest[f, 0], rest[f, 1 + j], rest[f, 1 + jb], rest[f, 1 + jc],
-            wsd, warea, k2, g,
+            rest[f, 4], wsd, warea, k2, g,
         )
     return E
 
@@ -211,14 +218,15 @@ def total_energy(S, F, alive_f, rest, wsd, warea, k2):
         a, b, c = F[f, 0], F[f, 1], F[f, 2]
         E += _face_energy(
             S[a, 0], S[a, 1], S[a, 2], S[b, 0], S[b, 1], S[b, 2], S[c, 0], S[c, 1], S[c, 2],
-            rest[f, 0], rest[f, 1], rest[f, 2], rest[f, 3], wsd, warea, k2,
+            rest[f, 0], rest[f, 1], rest[f, 2], rest[f, 3], rest[f, 4], wsd, warea, k2,
         )
     return E
 
 
 @nb.njit(cache=_CACHE)
-def face_rest(V, F, f, rest):
-    """Rest data ``[A, wa, wb, wc]`` of face ``f`` from the 3-D positions of its current vertices."""
+def face_rest(V, F, f, rest, vw):
+    """Rest data ``[A, wa, wb, wc, st]`` of face ``f`` from the 3-D positions of its current vertices and the
+    stretch weights ``vw`` of those vertices (``st`` = their mean)."""
     a, b, c = F[f, 0], F[f, 1], F[f, 2]
     abx, aby, abz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
     acx, acy, acz = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
@@ -233,6 +241,7 @@ def face_rest(V, F, f, rest):
     rest[f, 1] = (abx * acx + aby * acy + abz * acz) * q
     rest[f, 2] = (-abx * bcx - aby * bcy - abz * bcz) * q
     rest[f, 3] = (acx * bcx + acy * bcy + acz * bcz) * q
+    rest[f, 4] = (vw[a] + vw[b] + vw[c]) / 3.0
     return A
 
 
@@ -484,7 +493,7 @@ def decimate(V, F, vf, nvf, Q, order0, cap, area_tol, rec, rec_start, mod_face, 
 
 @nb.njit(cache=_CACHE)
 def insert_range(k_hi, k_lo, V, S, F, vf, nvf, alive_f, alive_v, rest, rec, rec_start, mod_face, mod_corner,
-                 wsd, warea, k2, tau, area_level, nlocal):
+                 wsd, warea, k2, tau, area_level, nlocal, vw):
     """Undo records ``k_hi - 1`` down to ``k_lo``, placing each new vertex in its wedge.
 
     Returns -1 on success, else the index of the record whose vertex could not be placed.
@@ -499,7 +508,7 @@ def insert_range(k_hi, k_lo, V, S, F, vf, nvf, alive_f, alive_v, rest, rec, rec_
             F[f, mod_corner[i]] = u
             _vf_remove(vf, nvf, w, f)
             _vf_add(vf, nvf, u, f)
-            area_level[0] += face_rest(V, F, f, rest)
+            area_level[0] += face_rest(V, F, f, rest, vw)
         l = F[fl, 0] + F[fl, 1] + F[fl, 2] - u - w
         r = F[fr, 0] + F[fr, 1] + F[fr, 2] - u - w
         alive_f[fl] = True
@@ -510,7 +519,7 @@ def insert_range(k_hi, k_lo, V, S, F, vf, nvf, alive_f, alive_v, rest, rec, rec_
         _vf_add(vf, nvf, u, fr)
         _vf_add(vf, nvf, w, fr)
         _vf_add(vf, nvf, r, fr)
-        area_level[0] += face_rest(V, F, fl, rest) + face_rest(V, F, fr, rest)
+        area_level[0] += face_rest(V, F, fl, rest, vw) + face_rest(V, F, fr, rest, vw)
         alive_v[u] = True
         # tangent frame at w
         sw = S[w]
@@ -563,12 +572,12 @@ def insert_range(k_hi, k_lo, V, S, F, vf, nvf, alive_f, alive_v, rest, rec, rec_
 
 
 @nb.njit(cache=_CACHE)
-def rest_all(V, F, alive_f, rest):
+def rest_all(V, F, alive_f, rest, vw):
     """Fill ``rest`` for every alive face; return the total rest area."""
     total = 0.0
     for f in range(F.shape[0]):
         if alive_f[f]:
-            total += face_rest(V, F, f, rest)
+            total += face_rest(V, F, f, rest, vw)
     return total
 
 

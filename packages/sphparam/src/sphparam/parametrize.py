@@ -15,10 +15,17 @@ from .errors import ParametrizationError
 __all__ = ["DEGREE_TOL", "METHODS", "check_sphere_map", "parametrize"]
 
 #: The accepted values of ``method``.
-METHODS = ("isometric", "conformal", "authalic")
+METHODS = ("isometric", "conformal", "authalic", "dirichlet")
 
-# (wsd, warea): weights of the symmetric-Dirichlet and the symmetric area term of the face energy
-_WEIGHTS = {"isometric": (1.0, 0.0), "authalic": (0.1, 1.0)}
+# per method: (wsd, warea, kpow). Face energy A·(wsd[0]·‖J‖² + wsd[1]·w_f·‖J⁻¹‖² + warea·area term), with
+# w_f = the curvature weight of the face (``_stretch_weights``, exponent kpow; kpow = 0: w_f = 1)
+_WEIGHTS = {
+    "isometric": (np.array([0.05, 1.0, 0.0]), 0.0, 1.0),
+    "dirichlet": (np.array([1.0, 1.0, 0.0]), 0.0, 0.0),
+    "authalic": (np.array([0.1, 0.1, 0.0]), 1.0, 0.0),
+}
+#: cap of the curvature weight: w in [1/cap, cap]
+_CURV_CAP = 10.0
 
 # ratio: global sweeps whenever #V grows by this factor; mid / final: sweeps per level / at the end;
 # coarse_sweeps: sweeps per level while #V <= coarse (cheap, and coarse levels must be well converged:
@@ -48,19 +55,29 @@ def parametrize(
 ) -> np.ndarray:
     """Map a closed genus-0 mesh bijectively onto the unit sphere.
 
-    ``"isometric"`` (default) and ``"authalic"`` use a coarse-to-fine hierarchy: half-edge
-    collapses (QEM order, rounds of independent vertices, link condition, 3-D fold check) down
-    to a tetrahedron, which is put on the sphere; the collapses are undone one at a time, each
+    ``"isometric"`` (default), ``"dirichlet"`` and ``"authalic"`` use a coarse-to-fine hierarchy:
+    half-edge collapses (QEM order, rounds of independent vertices, link condition, 3-D fold check)
+    down to a tetrahedron, which is put on the sphere; the collapses are undone one at a time, each
     new vertex placed inside the wedge of its parent (always feasible) and improved by a few
     line-search steps; whenever the vertex count has grown by 1.3× (``effort="high"``: 1.15×) all
     vertices take Gauss-Seidel sweeps of per-vertex projected-Newton steps in the tangent plane.
     Each move is accepted only if every incident face keeps ``det[S_a, S_b, S_c] > 1e-15``; as
-    ``det`` is affine along the move, no face ever folds and the degree stays 1. The energy is the
-    symmetric Dirichlet energy of the surface-to-sphere map with the spherical (not chordal)
-    triangle area, per level rescaled so that both areas total 4π, plus barriers against edges
-    near 180° and triangles near a hemisphere (``"authalic"``: a symmetric area term plus
-    0.1 × the Dirichlet energy). If an insertion gets stuck (never seen on the test meshes), the
-    whole hierarchy is redone once with ``effort="high"``.
+    ``det`` is affine along the move, no face ever folds and the degree stays 1. The energies, per
+    face of rest area ``A``, with ``J`` the surface-to-sphere Jacobian measured with the spherical
+    (not chordal) triangle area and both surfaces rescaled to area 4π per level, plus barriers
+    against edges near 180° and triangles near a hemisphere:
+
+    - ``"dirichlet"``: the symmetric Dirichlet energy ``A (‖J‖² + ‖J⁻¹‖²)`` (quasi-isometric, AHSP-like);
+    - ``"isometric"``: a sampling-aware quasi-isometric energy ``A (0.05 ‖J‖² + w ‖J⁻¹‖²)``: mostly the
+      stretch ``‖J⁻¹‖²`` of the sphere-to-surface map (Praun–Hoppe's L2 stretch, which bounds how far
+      apart a uniform sphere sampling lands on the surface), weighted by the surface's curvature
+      ``w = clip(κ / mean κ, 0.1, 10)`` (``κ = sqrt(κ1² + κ2²)``), so curved parts get more sphere area
+      than flat ones — the error of a linear resampling is ``~ h² κ``. At r=6 it halves the remesh
+      Hausdorff distance of the Dirichlet map on the shared meshes (``bench/bench_remesh.py``);
+    - ``"authalic"``: a symmetric area term plus 0.1 × the Dirichlet energy.
+
+    If an insertion gets stuck (never seen on the test meshes), the whole hierarchy is redone once
+    with ``effort="high"``.
     ``"conformal"`` is the FLASH-style linear conformal map with Möbius centring
     (:func:`sphparam.conformal.conformal_map`); it has no bijectivity guarantee, so it raises when
     it folds.
@@ -71,7 +88,7 @@ def parametrize(
         Vertex positions of a closed genus-0 mesh.
     F : (m, 3) int64 array
         Triangles, counter-clockwise seen from outside.
-    method : {"isometric", "conformal", "authalic"}, optional
+    method : {"isometric", "conformal", "authalic", "dirichlet"}, optional
         Which distortion to minimise.
     seed : int, optional
         Breaks ties in the decimation order; the same seed gives an identical ``S``.
@@ -117,14 +134,14 @@ def parametrize(
 
         S = conformal_map(V, F)
     else:
-        wsd, warea = _WEIGHTS[method]
+        wsd, warea, kpow = _WEIGHTS[method]
         try:
-            S = _hierarchical(V, F, wsd, warea, seed, _EFFORT[effort], progress)
+            S = _hierarchical(V, F, wsd, warea, kpow, seed, _EFFORT[effort], progress)
         except ParametrizationError:
             if effort == "high":
                 raise
             # a stuck insertion comes from an under-converged coarse level: redo it more carefully
-            S = _hierarchical(V, F, wsd, warea, seed, _EFFORT["high"], progress)
+            S = _hierarchical(V, F, wsd, warea, kpow, seed, _EFFORT["high"], progress)
     S = check_sphere_map(S, F)
     if progress is not None:
         progress("done", 1.0)
@@ -225,7 +242,7 @@ def _decimate(V, F, seed):
             raise ParametrizationError(f"decimation got stuck at {n - nrec} vertices")
 
 
-def _hierarchical(V, F, wsd, warea, seed, eff, progress):
+def _hierarchical(V, F, wsd, warea, kpow, seed, eff, progress):
     n, m = V.shape[0], F.shape[0]
     A = face_areas(V, F)
     Vn = np.ascontiguousarray((V - V.mean(axis=0)) * math.sqrt(4.0 * math.pi / A.sum()))
@@ -243,8 +260,9 @@ def _hierarchical(V, F, wsd, warea, seed, eff, progress):
     f0 = int(np.flatnonzero(alive_f)[0])
     if face_det(S, Fw[f0 : f0 + 1])[0] < 0:
         S[base[[0, 1]]] = S[base[[1, 0]]]
-    rest = np.zeros((m, 4))
-    area_level = np.array([K.rest_all(Vn, Fw, alive_f, rest)])
+    rest = np.zeros((m, 5))
+    vw = _stretch_weights(Vn, F, kpow)
+    area_level = np.array([K.rest_all(Vn, Fw, alive_f, rest, vw)])
     tau = np.full(n, 0.25)
     if progress is not None:
         progress("refine", 0.0)
@@ -256,7 +274,7 @@ def _hierarchical(V, F, wsd, warea, seed, eff, progress):
         k2 = 4.0 * math.pi / area_level[0]
         bad = K.insert_range(
             k_hi, k_lo, Vn, S, Fw, vf, nvf, alive_f, alive_v, rest, rec, rec_start, mod_face, mod_corner,
-            wsd, warea, k2, tau, area_level, eff["nlocal"],
+            wsd, warea, k2, tau, area_level, eff["nlocal"], vw,
         )
         if bad >= 0:
             raise ParametrizationError(f"could not place vertex {int(rec[bad, 0])} in the wedge of its parent")
@@ -276,6 +294,38 @@ def _hierarchical(V, F, wsd, warea, seed, eff, progress):
     if not np.array_equal(Fw, F):  # pragma: no cover - internal invariant
         raise ParametrizationError("internal error: refinement did not restore the connectivity")
     return S
+
+
+def _stretch_weights(V, F, power: float) -> np.ndarray:
+    """Per-vertex weight of the stretch term, ``clip((κ / mean κ)^power, 1/cap, cap)``.
+
+    ``κ = sqrt(κ1² + κ2²) = sqrt(4H² − 2K)`` (cotangent mean curvature, angle-defect Gaussian curvature, both
+    per Voronoi area), averaged over each vertex and its one-ring; ``mean κ`` is area-weighted. All ones when
+    ``power == 0`` or the surface is flat.
+    """
+    p = float(power)
+    n = len(V)
+    if p == 0.0:
+        return np.ones(n)
+    import igl
+    import scipy.sparse as sp
+
+    L = igl.cotmatrix(V, F)
+    M = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI)
+    m = np.maximum(M.diagonal(), 1e-300)
+    Hn = (L @ V) / m[:, None]
+    H2 = 0.25 * (Hn**2).sum(axis=1)
+    K = np.asarray(igl.gaussian_curvature(V, F)) / m
+    kap = np.sqrt(np.maximum(4.0 * H2 - 2.0 * K, 0.0))
+    kap = np.nan_to_num(kap, nan=0.0, posinf=0.0)
+    # one ring average, to tame single-vertex spikes
+    A = sp.coo_matrix((np.ones(3 * len(F)), (F.ravel(), np.roll(F, 1, axis=1).ravel())), shape=(n, n)).tocsr()
+    A = A + A.T + sp.identity(n)
+    kap = (A @ kap) / np.asarray(A.sum(axis=1)).ravel()
+    med = float((kap * m).sum() / m.sum())  # area-weighted mean
+    if not med > 0:
+        return np.ones(n)
+    return np.clip((kap / med) ** p, 1.0 / _CURV_CAP, _CURV_CAP)
 
 
 def _tol(nv: int) -> float:

@@ -12,9 +12,16 @@ import numpy as np
 
 from imdnet.io import atomic_write_bytes, save_npz
 
-__all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FORMAT"]
+__all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FORMAT", "PARAMETRIZATION"]
 
 FORMAT = "imdnet-shape-1"
+
+#: The spherical parametrization of the whole denoising pipeline (datasets, noisy training samples, ``denoise``,
+#: benchmarks): the plain symmetric-Dirichlet map. ``sphparam``'s default ``"isometric"`` map weights its stretch
+#: by the surface curvature, which on a *noisy* input follows the noise (measured with the shipped model, r=6,
+#: 6 held-out meshes, b = 0.1: icosphere-domain E_θ 10.4° with this map, 19.0° with the curvature-weighted
+#: one); it is the better choice for remeshing clean meshes (``imd remesh``), this one for denoising.
+PARAMETRIZATION = "dirichlet"
 
 
 class ShapeBuildError(ValueError):
@@ -67,12 +74,13 @@ def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
         V, F, fixes = sphparam.validate_mesh(V, F, orient=True)
         lo, hi = V.min(axis=0), V.max(axis=0)
         V = (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
-        S = sphparam.parametrize(V, F, seed=seed)
+        S = sphparam.parametrize(V, F, method=PARAMETRIZATION, seed=seed)
     except (ValueError, RuntimeError) as e:  # MeshIOError, MeshTopologyError, ParametrizationError
         raise ShapeBuildError(f"{path.name}: {' '.join(str(e).split())}") from None
     rm = remesh(V, F, S, r)
     W = rm.weights.tocsr()
-    meta = {"format": FORMAT, "source": path.name, "r": r, "seed": seed, "vertices": len(V), "faces": len(F),
+    meta = {"format": FORMAT, "source": path.name, "r": r, "seed": seed, "parametrization": PARAMETRIZATION,
+            "vertices": len(V), "faces": len(F),
             "flipped": bool(fixes.get("flipped")), **rm.summary()}
     save_npz(out_file, V=V, F=F, S=S, clean=rm.vertices, W_data=W.data, W_indices=W.indices.astype(np.int64),
              W_indptr=W.indptr.astype(np.int64), W_shape=np.array(W.shape, dtype=np.int64),

@@ -137,7 +137,9 @@ class DenoisingSamples(torch.utils.data.Dataset):
         if self.param_source == "noisy":
             import sphparam
 
-            S = sphparam.parametrize(noisy_V, sh["F"], seed=self.seed)
+            from .build import PARAMETRIZATION
+
+            S = sphparam.parametrize(noisy_V, sh["F"], method=PARAMETRIZATION, seed=self.seed)
         S = S @ random_rotation(rng).T if self.rotate else S
         if self._remesher is None or self._remesher.r != self.r:
             self._remesher = Remesher(self.r)

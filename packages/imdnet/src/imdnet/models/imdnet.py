@@ -8,9 +8,11 @@ from torch import nn
 import icoconv
 import icosphere
 
-__all__ = ["IMDNet", "ARCHS", "PAPER_WIDTHS"]
+__all__ = ["IMDNet", "ARCHS", "FEATURES", "PAPER_WIDTHS"]
 
 ARCHS = ("cunet", "unet", "ae", "convnet")
+#: Input features: the paper's positions, or positions plus their scale-free umbrella Laplacian.
+FEATURES = ("positions", "laplacian")
 PAPER_WIDTHS = (28, 44, 71, 114)
 
 
@@ -56,6 +58,12 @@ class IMDNet(nn.Module):
     arch : {"cunet", "unet", "ae", "convnet"}
     in_channels : int
         3 (positions); more channels (e.g. normals) are appended as further scalar inputs.
+    features : {"positions", "laplacian"}
+        ``"positions"`` (the paper): the normalised positions are the input. ``"laplacian"``: 3 more input
+        channels, the umbrella Laplacian ``x_i - mean of its 5 or 6 neighbours`` divided by the mesh's mean
+        edge length. Noise on a bounding-box-normalised mesh is ~1e-3 of the positions' magnitude; the
+        Laplacian shows it at order 0.1 - 1, independent of the mesh's resolution. It commutes with the grid
+        rotations (the one-ring is permuted with the vertices), so the network stays exactly equivariant.
     vertex_mode : {"mean", "zero"}
         Value at the 12 pentagon vertices inside the network (``"mean"``: of the 5 neighbours; ``"zero"`` would
         freeze the 10 atlas pentagons).
@@ -70,7 +78,7 @@ class IMDNet(nn.Module):
     """
 
     def __init__(self, r: int = 6, widths=PAPER_WIDTHS, arch: str = "cunet", in_channels: int = 3,
-                 vertex_mode: str = "mean"):
+                 vertex_mode: str = "mean", features: str = "positions"):
         super().__init__()
         widths = tuple(int(w) for w in widths)
         if arch not in ARCHS:
@@ -83,11 +91,19 @@ class IMDNet(nn.Module):
             raise ValueError(f"r={r} is too small for depth {depth} (need r - depth >= 1)")
         if in_channels < 3:
             raise ValueError(f"in_channels must be >= 3 (positions first), got {in_channels}")
+        if features not in FEATURES:
+            raise ValueError(f"features must be one of {FEATURES}, got {features!r}")
         self.r, self.widths, self.arch, self.in_channels, self.vertex_mode = r, widths, arch, in_channels, vertex_mode
+        self.features = features
+        if features == "laplacian":
+            ring = torch.tensor(icosphere.neighbors(r))
+            self.register_buffer("_ring", ring.clamp_min(0), persistent=False)
+            self.register_buffer("_ring_mask", (ring >= 0).to(torch.get_default_dtype()), persistent=False)
         stride = 2 if pooling else 1
         levels = [r - k if pooling else r for k in range(depth + 1)]
         self.levels = levels
-        self.stem = _Block(in_channels, widths[0], r, in_kind="scalar", vertex_mode=vertex_mode)
+        stem_in = in_channels + (3 if features == "laplacian" else 0)
+        self.stem = _Block(stem_in, widths[0], r, in_kind="scalar", vertex_mode=vertex_mode)
         self.down = nn.ModuleList(
             _Block(widths[k - 1], widths[k], levels[k - 1], stride=stride, vertex_mode=vertex_mode)
             for k in range(1, depth + 1))
@@ -117,9 +133,19 @@ class IMDNet(nn.Module):
         diag = (x.amax(dim=1) - x.amin(dim=1)).norm(dim=-1).clamp_min(torch.finfo(x.dtype).tiny)
         return centre, diag[:, None, None]
 
+    def laplacian(self, xn: torch.Tensor) -> torch.Tensor:
+        """Umbrella Laplacian of ``xn`` ``(B, N_v, 3)`` over the icosphere one-rings, / the mean edge length."""
+        mask = self._ring_mask.to(xn.dtype)  # (N_v, 6)
+        nb = xn[:, self._ring]  # (B, N_v, 6, 3)
+        mean = (nb * mask[..., None]).sum(dim=2) / mask.sum(dim=1)[:, None]
+        edge = ((nb - xn[:, :, None]).norm(dim=-1) * mask).sum(dim=(1, 2)) / mask.sum()
+        return (xn - mean) / edge.clamp_min(torch.finfo(xn.dtype).tiny)[:, None, None]
+
     def displacement(self, xn: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
         """Network displacement for normalised positions ``xn`` ``(B, N_v, 3)`` (+ optional extra channels)."""
-        feats = xn if extra is None else torch.cat([xn, extra], dim=-1)
+        feats = [xn] + ([self.laplacian(xn)] if self.features == "laplacian" else []) + \
+            ([] if extra is None else [extra])
+        feats = torch.cat(feats, dim=-1) if len(feats) > 1 else xn
         a = icoconv.to_atlas(feats.transpose(1, 2).contiguous(), self.r)  # (B, C_in, 1, 5, H, W)
         skips = [self.stem(a)]
         for block in self.down:
@@ -165,7 +191,7 @@ class IMDNet(nn.Module):
     def config(self) -> dict:
         """The constructor arguments (saved beside the weights)."""
         return {"r": self.r, "widths": list(self.widths), "arch": self.arch, "in_channels": self.in_channels,
-                "vertex_mode": self.vertex_mode}
+                "vertex_mode": self.vertex_mode, "features": self.features}
 
     def n_parameters(self) -> int:
         """Number of trainable parameters."""
