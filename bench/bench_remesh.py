@@ -9,7 +9,8 @@ Tables printed:
   4. (--oracle) the r=6 remesh against an isotropic remesh of the surface with the same vertex budget
      (40,962): how far the icosphere sampling is from a uniform sampling of the surface.
 
-Usage: python bench/bench_remesh.py [--meshes N | --all] [--rotations K] [--samples S] [--speed-only | --oracle]
+Usage: python bench/bench_remesh.py [--meshes N | --all] [--rotations K] [--samples S] [--methods a,b]
+       [--speed-only | --oracle]
 """
 
 from __future__ import annotations
@@ -103,6 +104,8 @@ def main():
     ap.add_argument("--samples", type=int, default=50_000, help="Hausdorff surface samples per direction")
     ap.add_argument("--speed-only", action="store_true", help="only the speed table, on every 15k-50k mesh")
     ap.add_argument("--oracle", action="store_true", help="only the icosphere vs isotropic-remesh table")
+    ap.add_argument("--methods", default=",".join(sphparam.METHODS),
+                    help="parametrizations of the parametrization ablation (comma-separated; isometric is needed)")
     args = ap.parse_args()
     if not (SHARED / "manifest.json").exists():
         print(f"skipped: the shared meshes are absent ({SHARED})")
@@ -111,12 +114,15 @@ def main():
         return speed_only()
     if args.oracle:
         return oracle(None if args.all else args.meshes, args.samples)
+    chosen = tuple(args.methods.split(","))
+    if "isometric" not in chosen or not set(chosen) <= set(sphparam.METHODS):
+        ap.error(f"--methods must include isometric and name only {', '.join(sphparam.METHODS)}")
     remeshers = {r: Remesher(r) for r in (4, 5, 6, 7)}
     rng = np.random.default_rng(0)
     speed, levels, methods = [], [], []
     for name, V, F in _meshes(None if args.all else args.meshes):
         S = {}
-        for m in sphparam.METHODS:
+        for m in chosen:
             t = time.perf_counter()
             try:
                 S[m] = sphparam.parametrize(V, F, method=m)
@@ -165,8 +171,8 @@ def main():
     for name, n, m, tp, status, h in methods:
         print(f"| {name} | {n} | {m} | {tp:.2f} | {status} | {h:.2e} |")
     print("\n| method | median Hausdorff/bbox | meshes where isometric is lower |\n|---|---|---|")
-    by = {m: {name: h for name, _, mm, _, _, h in methods if mm == m} for m in sphparam.METHODS}
-    for m in sphparam.METHODS:
+    by = {m: {name: h for name, _, mm, _, _, h in methods if mm == m} for m in chosen}
+    for m in chosen:
         vals = [h for h in by[m].values() if np.isfinite(h)]
         wins = sum(1 for k, h in by[m].items() if not np.isfinite(h) or by["isometric"][k] <= h)
         print(f"| {m} | {np.median(vals) if vals else float('nan'):.2e} | {wins}/{len(by[m])} |")

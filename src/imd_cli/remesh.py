@@ -14,7 +14,8 @@ def remesh_command(
     out: Path = typer.Option(
         ..., "-o", "--output", help="Output mesh (binary PLY unless its extension says otherwise)."),
     r: int = typer.Option(6, "-r", help="Icosphere level: 10·4^r+2 vertices (the paper uses 6)."),
-    method: str = typer.Option("isometric", "--method", help="Parametrization: isometric|conformal|authalic."),
+    method: str = typer.Option("isometric", "--method",
+                               help="Parametrization: isometric|dirichlet|conformal|authalic."),
     rule: str = typer.Option("paper", "--rule", help="Cell sampling rule: paper|barycentric."),
     report: Path = typer.Option(None, "--report", help="Also write the statistics as JSON here."),
     seed: int = typer.Option(0, "--seed", help="Seed of the parametrization (deterministic)."),
