@@ -5,9 +5,9 @@ Data layout shared by all kernels:
 * ``F`` (m, 3) int64, modified in place by decimation and restored by refinement;
 * ``alive_f`` (m,) bool and ``alive_v`` (n,) bool;
 * ``vf`` (n, cap) int64 incident faces of each vertex, ``nvf`` (n,) their count;
-* ``rest`` (m, 4) float64 per face ``[A, wa, wb, wc]``: rest area and ``cot(theta_i) / (2 A)``, so that the
-  squared Frobenius norm of the rest-to-sphere Jacobian is ``T = sum_i w_i |e_i|^2`` with ``e_i`` the image
-  of the edge opposite corner ``i``;
+* ``rest`` (m, 5) float64 per face ``[A, wa, wb, wc, st]``: rest area and ``cot(theta_i) / (2 A)``, so that
+  the squared Frobenius norm of the rest-to-sphere Jacobian is ``T = sum_i w_i |e_i|^2`` with ``e_i`` the image
+  of the edge opposite corner ``i``, and the stretch weight ``st`` (mean of the vertex weights ``vw``);
 * ``S`` (n, 3) float64 unit vectors.
 
 Per-face energy with ``r = k2^2 A^2 / Omega^2`` (squared inverse area ratio, ``k2 = 4 pi / A_level``),
