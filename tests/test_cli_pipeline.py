@@ -54,6 +54,32 @@ def test_train_resume_finishes_the_remaining_epochs(pipeline):
     assert json.loads((pipeline / "run" / "last" / "state.json").read_text())["epoch"] == 2
 
 
+@pytest.mark.parametrize("option, value", [("--features", "normals"), ("--loss-weighting", "foo")])
+def test_train_bad_option_exit_2_and_no_run_folder(pipeline, tmp_path, option, value):
+    res = runner.invoke(app, ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2",
+                              "--widths", "4,6", "--epochs", "1", option, value])
+    assert res.exit_code == 2 and value in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_laplacian_features_with_relative_loss(pipeline, tmp_path):
+    from imdnet.checkpoint import load_model
+
+    args = ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2", "--widths", "4,6",
+            "--batch-size", "2", "--samples-per-shape", "1", "--features", "laplacian",
+            "--loss-weighting", "relative"]
+    res = runner.invoke(app, [*args, "--epochs", "1"])
+    assert res.exit_code == 0, res.output
+    state = json.loads((tmp_path / "run" / "last" / "state.json").read_text())
+    assert state["config"]["features"] == "laplacian" and state["config"]["loss_weighting"] == "relative"
+    assert np.isfinite(state["history"][0]["train_loss"])
+    model, _ = load_model(tmp_path / "run" / "best.safetensors")
+    assert model.features == "laplacian"
+    # a resumed run must keep the input features (the stem's weights have another shape)
+    res = runner.invoke(app, [*args[:-4], "--epochs", "2", "--resume"])
+    assert res.exit_code == 2 and "features=laplacian" in res.stderr
+
+
 def test_denoise_both_connectivities_and_report(tmp_path, pipeline):
     V, F = blob(7, level=3)
     rng = np.random.default_rng(0)

@@ -14,7 +14,7 @@ import torch
 
 from imdnet.checkpoint import load_checkpoint, save_checkpoint, save_model
 from imdnet.data.samples import DenoisingSamples, split_shapes
-from imdnet.models import IMDNet
+from imdnet.models import FEATURES, IMDNet
 
 __all__ = ["TrainConfig", "train", "evaluate"]
 
@@ -186,6 +186,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
 
     if cfg.loss_weighting not in LOSS_WEIGHTINGS:
         raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {cfg.loss_weighting!r}")
+    if cfg.features not in FEATURES:
+        raise ValueError(f"features must be one of {FEATURES}, got {cfg.features!r}")
     world, rank = _dist()
     device = torch.device(cfg.device)
     out = Path(cfg.out)
