@@ -64,6 +64,9 @@ class IMDNet(nn.Module):
         edge length. Noise on a bounding-box-normalised mesh is ~1e-3 of the positions' magnitude; the
         Laplacian shows it at order 0.1 - 1, independent of the mesh's resolution. It commutes with the grid
         rotations (the one-ring is permuted with the vertices), so the network stays exactly equivariant.
+        Unlike the positions, the feature depends on the grid's resolution (``|δ|/edge ~ edge·κ`` on a smooth
+        surface), so such a model is meant to run at the level it was trained at (measured: a model trained at
+        r=5 gave 21° at r=5 and 36° at r=6 on the held-out shared meshes at b = 0.1).
     vertex_mode : {"mean", "zero"}
         Value at the 12 pentagon vertices inside the network (``"mean"``: of the 5 neighbours; ``"zero"`` would
         freeze the 10 atlas pentagons).
