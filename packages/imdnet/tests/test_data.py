@@ -55,6 +55,21 @@ def test_build_is_deterministic_resumable_and_records_failures(tmp_path, tiny_da
     assert json.loads((out / "manifest.json").read_text())["failed"][0]["name"] == "torus"
 
 
+def test_a_shape_stored_with_another_spherical_map_is_rebuilt(tmp_path, monkeypatch):
+    import imdnet.data.build as build
+
+    src = tmp_path / "src"
+    src.mkdir()
+    save_mesh(src / "blob0.ply", *blob(0, level=2))
+    out = tmp_path / "data"
+    build_dataset([src], out, r=2)
+    assert load_shape(out / "blob0.npz")["meta"]["parametrization"] == build.PARAMETRIZATION
+    assert build_dataset([src], out, r=2)[0]["status"] == "skipped"
+    monkeypatch.setattr(build, "PARAMETRIZATION", "isometric")
+    assert build_dataset([src], out, r=2)[0]["status"] == "built"
+    assert load_shape(out / "blob0.npz")["meta"]["parametrization"] == "isometric"
+
+
 def test_split_is_by_shape_and_stable():
     names = [f"shape{i}" for i in range(20)]
     train, val = split_shapes(names, 0.2, seed=3)

@@ -89,11 +89,13 @@ def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
 
 
 def _is_complete(path: Path, r: int) -> bool:
-    """A stored shape is reused only if it loads and was built at this level."""
+    """A stored shape is reused only if it loads and was built at this level with this spherical map (files from
+    before the map was recorded were made with the Dirichlet map)."""
     try:
         with np.load(path, allow_pickle=False) as z:  # reads only the small meta member, not the arrays
             meta = json.loads(z["meta"].tobytes())
-        return meta.get("format") == FORMAT and meta.get("r") == r
+        return meta.get("format") == FORMAT and meta.get("r") == r and \
+            meta.get("parametrization", "dirichlet") == PARAMETRIZATION
     except Exception:  # noqa: BLE001 - any unreadable file is rebuilt
         return False
 
