@@ -6,22 +6,28 @@ noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), 
   original connectivity: E_θ / E_D of the denoised user vertices vs the clean vertices;
   icosphere: E_θ / E_D of the network output vs the clean mesh pushed through the same remesh operator
   (the paper's protocol), against the noisy remeshing.
+  no net: the original-connectivity output of the same pipeline with the identity instead of the network (the
+  normals of the noisy remeshing itself): what resampling and the vertex update do without the network.
 Prints one row per (mesh, b) and the mean per b. Used for the MODEL_CARD.md table.
 
 Usage: python bench/eval_denoise.py [--model M] [-r R] [--levels 0.1,0.2,0.5] [--seed 0] [--max-vertices 60000]
+                                    [--transfer normals|displacement] [--refine K] [--cache DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 
+from _noisy import noisy_map
 from imdnet.checkpoint import load_model
-from imdnet.denoise import DEFAULT_MODEL, run
+from imdnet.denoise import DEFAULT_MODEL, DEFAULT_REFINE, run
 from imdnet.metrics import angular_error, distance_error
+from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
@@ -37,6 +43,9 @@ def main():
     ap.add_argument("--shapes", default="", help="comma-separated mesh names (default: the model's val_shapes)")
     ap.add_argument("-r", type=int, default=None, help="icosphere level to run the model at (default: its own)")
     ap.add_argument("--max-vertices", type=int, default=60_000)
+    ap.add_argument("--transfer", default="normals", help="imdnet.denoise.run's transfer")
+    ap.add_argument("--refine", type=int, default=None, help="its vertex-update iterations (default: its default)")
+    ap.add_argument("--cache", default="", help="folder for the noisy copies' spherical maps")
     args = ap.parse_args()
     model, info = load_model(args.model)
     if not (SHARED / "manifest.json").exists():
@@ -45,35 +54,47 @@ def main():
     entries = json.loads((SHARED / "manifest.json").read_text())
     val = set(args.shapes.split(",")) if args.shapes else set(info.get("val_shapes", []))
     chosen = [e for e in entries if (e["name"] in val if val else e["vertices"] <= args.max_vertices)]
+    refine = DEFAULT_REFINE[args.transfer] if args.refine is None else args.refine
+    identity = IMDNet(r=args.r or model.r, widths=(2, 2)).eval()  # zero output layer: returns its input
+    cache = Path(args.cache) if args.cache else None
     print(f"model {args.model}: r={model.r}, widths={model.widths}, run at r={args.r or model.r}; {len(chosen)} "
-          "held-out shared meshes")
-    print("| mesh | vertices | b | E_θ noisy | E_θ denoised | E_D noisy | E_D denoised | E_θ noisy (ico) "
+          f"held-out shared meshes; transfer {args.transfer}, {refine} iterations")
+    print("| mesh | vertices | b | E_θ noisy | E_θ denoised | E_θ no net | E_D noisy | E_D denoised | E_θ noisy (ico) "
           "| E_θ denoised (ico) | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for e in chosen:
         V, F = load_mesh(SHARED / e["file"])
         V, F, _ = validate_mesh(V, F, orient=True)
         for k, b in enumerate(float(x) for x in args.levels.split(",")):
             noisy = gaussian_normal_noise(V, F, b, seed=args.seed + k)
-            res = run(noisy, F, model, r=args.r)
+            S = noisy_map(e["name"], noisy, F, b, args.seed + k, cache) if cache else None
+            t = time.perf_counter()
+            res = run(noisy, F, model, r=args.r, transfer=args.transfer, refine=refine, parametrization=S)
+            seconds = time.perf_counter() - t
             gt_ico = res.icosphere_of(V)
+            control = run(noisy, F, identity, transfer=args.transfer, refine=refine,
+                          parametrization=S if S is not None else res.parametrization).vertices
             row = (e["name"], len(V), b, angular_error(noisy, V, F), angular_error(res.vertices, V, F),
                    distance_error(noisy, V), distance_error(res.vertices, V),
                    angular_error(res.remeshed, gt_ico, res.icosphere_faces),
-                   angular_error(res.icosphere_vertices, gt_ico, res.icosphere_faces), sum(res.seconds.values()))
+                   angular_error(res.icosphere_vertices, gt_ico, res.icosphere_faces), seconds,
+                   angular_error(control, V, F))
             rows.append(row)
-            print(f"| {row[0]} | {row[1]} | {b:g} | {row[3]:.2f} | {row[4]:.2f} | {row[5]:.2e} | {row[6]:.2e} "
-                  f"| {row[7]:.2f} | {row[8]:.2f} | {row[9]:.1f} |", flush=True)
-    print("\n| b | meshes | E_θ noisy → denoised (original) | E_θ noisy → denoised (icosphere) "
+            print(f"| {row[0]} | {row[1]} | {b:g} | {row[3]:.2f} | {row[4]:.2f} | {row[10]:.2f} | {row[5]:.2e} "
+                  f"| {row[6]:.2e} | {row[7]:.2f} | {row[8]:.2f} | {row[9]:.1f} |", flush=True)
+    print("\n| b | meshes | E_θ noisy → denoised (original) | no net (original) | E_θ noisy → denoised (icosphere) "
           "| lowered in both, every mesh |")
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     for b in sorted({r[2] for r in rows}):
         sel = [r for r in rows if r[2] == b]
-        m = np.mean(np.array([r[3:9] for r in sel], dtype=float), axis=0)
+        m = np.mean(np.array([r[3:11] for r in sel], dtype=float), axis=0)
         ok = all(r[4] < r[3] and r[8] < r[7] for r in sel)
-        verdict = "yes" if ok else "no"
-        print(f"| {b:g} | {len(sel)} | {m[0]:.2f}° → {m[1]:.2f}° | {m[4]:.2f}° → {m[5]:.2f}° | {verdict} |")
+        verdict = "yes" if ok else "no: " + ", ".join(
+            r[0] + ("" if r[4] < r[3] else " (original)") + ("" if r[8] < r[7] else " (icosphere)")
+            for r in sel if not (r[4] < r[3] and r[8] < r[7]))
+        print(f"| {b:g} | {len(sel)} | {m[0]:.2f}° → {m[1]:.2f}° | {m[7]:.2f}° | {m[4]:.2f}° → {m[5]:.2f}° "
+              f"| {verdict} |")
 
 
 if __name__ == "__main__":

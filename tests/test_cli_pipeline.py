@@ -8,7 +8,8 @@ from typer.testing import CliRunner
 
 import icosphere
 from imd_cli.app import app
-from imdnet.checkpoint import save_model
+from imdnet.checkpoint import load_model, save_model
+from imdnet.denoise import denoise
 from imdnet.models import IMDNet
 from sphparam.io import load_mesh, save_mesh
 
@@ -98,6 +99,16 @@ def test_denoise_both_connectivities_and_report(tmp_path, pipeline):
     assert Vo.shape == V.shape
     stats = json.loads(rep.read_text())
     assert stats["r"] == 2 and stats["E_theta_noisy"] > 0 and "network" in stats["seconds"]
+    assert stats["transfer"] == "normals"
+    # the other transfer, through the CLI, is the Python API's
+    out3 = tmp_path / "displ.ply"
+    res = runner.invoke(app, ["denoise", str(src), "-o", str(out3), "--model", str(model), "--transfer",
+                              "displacement", "--refine", "0"])
+    assert res.exit_code == 0, res.output
+    net, _ = load_model(model)
+    expected = denoise(load_mesh(src)[0], F, net, transfer="displacement", refine=0)
+    np.testing.assert_allclose(load_mesh(out3)[0], expected, atol=1e-6)
+    assert not np.allclose(load_mesh(out3)[0], Vo, atol=1e-6)
     out2 = tmp_path / "ico.off"
     res = runner.invoke(app, ["denoise", str(src), "-o", str(out2), "--model", str(model), "--connectivity",
                               "icosphere", "-r", "3"])
@@ -128,6 +139,8 @@ def test_denoise_is_deterministic(tmp_path, pipeline):
     (["--model", "missing.safetensors"], "not found"),
     (["--device", "cuda"], "no GPU"),
     (["--render", "x.jpg"], ".png"),
+    (["--transfer", "splat"], "--transfer"),
+    (["--refine", "-1"], "--refine"),
 ])
 def test_denoise_bad_options(tmp_path, args, match, pipeline):
     V, F = blob(1)

@@ -21,6 +21,11 @@ def denoise_command(
     report: Path = typer.Option(None, "--report", help="Write timings and statistics as JSON."),
     threads: int = typer.Option(None, "--threads", help="torch CPU threads (default: torch's)."),
     seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
+    transfer: str = typer.Option("normals", "--transfer",
+                                 help="Back to the original connectivity: normals (vertex update of the input "
+                                      "towards the network's normals) | displacement (the network's displacements)."),
+    refine: int = typer.Option(None, "--refine", help="Vertex-update iterations (default: 3 for normals, 10 for "
+                                                      "displacement)."),
     repair: bool = typer.Option(False, "--repair/--no-repair",
                                 help="If IN is not closed genus 0, run `imd repair` on it first (in memory; "
                                      "--connectivity original then means the repaired mesh's)."),
@@ -37,8 +42,14 @@ def denoise_command(
         from imdnet.denoise import load_default_model, run
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
 
+        from imdnet.denoise import TRANSFERS
+
         if connectivity not in ("original", "icosphere"):
             raise ValueError(f"--connectivity must be original or icosphere, got {connectivity!r}")
+        if transfer not in TRANSFERS:
+            raise ValueError(f"--transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
+        if refine is not None and refine < 0:
+            raise ValueError(f"--refine must be >= 0, got {refine}")
         if device.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError("--device cuda requested but no GPU is available")
         if r is not None and not 1 <= r <= 8:
@@ -74,7 +85,7 @@ def denoise_command(
         with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
                       transient=True) as bar:
             task = bar.add_task("denoise", total=1.0)
-            res = run(V, F, net, r=r, seed=seed, device=device,
+            res = run(V, F, net, r=r, seed=seed, device=device, transfer=transfer, refine=refine,
                       progress=lambda st, fr: bar.update(task, completed=fr, description=st))
         for note in res.notes:
             console.print(f"note: {note}")
@@ -86,7 +97,7 @@ def denoise_command(
                 Vout, Fout = res.icosphere_vertices, res.icosphere_faces
             save_mesh(out, Vout, Fout)
         stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
-                 "connectivity": connectivity, "seconds": {k: round(v, 4) for k, v in stages.times.items()},
+                 "connectivity": connectivity, "transfer": transfer, "seconds": {k: round(v, 4) for k, v in stages.times.items()},
                  "seconds_total": round(stages.total, 4)}
         if repaired is not None:
             stats["repair_notes"] = repaired.notes

@@ -7,7 +7,7 @@ import torch
 import icosphere
 import sphparam
 from imdnet.data import PARAMETRIZATION
-from imdnet.denoise import denoise, denoise_icosphere, fit_to_normals, run
+from imdnet.denoise import TRANSFERS, denoise, denoise_icosphere, fit_to_normals, run
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
@@ -45,18 +45,35 @@ def test_oracle_network_gives_a_clean_mesh_in_the_original_connectivity(noisy_bl
     net = Oracle(r, V, F)
     net.V_noisy = noisy
     e_noisy = angular_error(noisy, V, F)
-    e_cells = angular_error(run(noisy, F, net, refine=0).vertices, V, F)
-    e_refined = angular_error(run(noisy, F, net, refine=10).vertices, V, F)
+    e_cells = angular_error(run(noisy, F, net, transfer="displacement", refine=0).vertices, V, F)
+    e_refined = angular_error(run(noisy, F, net, transfer="displacement", refine=10).vertices, V, F)
     # measured (blob, 2562 vertices, b=0.3): noisy 28.5°; r=4: cells only 5.9°, + normal fitting 0.11°; r=5: exact
     assert e_refined < 0.35 * e_noisy and e_refined <= e_cells + 1e-9, (e_noisy, e_cells, e_refined)
     if r == 5:  # all 2562 vertices are alone in their cell: the displacement alone is exact
         assert e_cells < 1e-3
+    # the default transfer integrates the oracle's normals from the noisy positions: no exact positions, but the
+    # normals approach the clean ones with the iterations (measured r=4: 28.5° → 3 it. 3.9°, 20 it. 0.76°)
+    e3 = angular_error(run(noisy, F, net).vertices, V, F)
+    e20 = angular_error(run(noisy, F, net, refine=20).vertices, V, F)
+    assert e20 < e3 < 0.5 * e_noisy, (e_noisy, e3, e20)
 
 
-def test_identity_network_leaves_the_mesh_unchanged_without_refinement(noisy_blob):
+def test_refine_zero_returns_the_input_and_bad_options_are_refused(noisy_blob):
     V, F, noisy = noisy_blob
-    out = denoise(noisy, F, IMDNet(r=3, widths=(2, 2)), refine=0)  # zero head: identity
-    np.testing.assert_allclose(out, noisy, atol=1e-6)
+    identity = IMDNet(r=3, widths=(2, 2))  # zero head: identity
+    for transfer in TRANSFERS:
+        np.testing.assert_allclose(denoise(noisy, F, identity, transfer=transfer, refine=0), noisy, atol=1e-6)
+    # the identity's normals are the noisy remeshing's: smoother than the input faces', so the update moves it
+    assert not np.allclose(denoise(noisy, F, identity), noisy, atol=1e-6)
+    with pytest.raises(ValueError, match="transfer must be one of"):
+        run(noisy, F, identity, transfer="splat")
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="refine must be a non-negative integer"):
+            run(noisy, F, identity, refine=bad)
+
+
+def test_denoise_icosphere_returns_the_level_mesh(noisy_blob):
+    V, F, noisy = noisy_blob
     Vi, Fi = denoise_icosphere(noisy, F, IMDNet(r=3, widths=(2, 2)))
     assert Vi.shape == (icosphere.n_vertices(3), 3) and np.array_equal(Fi, icosphere.icosphere(3)[1])
 
@@ -80,3 +97,16 @@ def test_unreferenced_vertices_are_returned_unchanged(noisy_blob):
     extra = np.vstack([noisy, [[5.0, 5.0, 5.0]]])  # an unreferenced vertex: validation drops it
     out = denoise(extra, F, IMDNet(r=3, widths=(2, 2)))
     assert out.shape == extra.shape and np.array_equal(out[-1], [5.0, 5.0, 5.0])
+
+
+def test_a_returned_parametrization_reproduces_the_run(noisy_blob):
+    V, F, noisy = noisy_blob
+    net = IMDNet(r=3, widths=(2, 2))
+    torch.manual_seed(0)
+    for p in net.parameters():  # a non-identity network, so that the transfer matters
+        p.data.normal_(0, 0.1)
+    first = run(noisy, F, net)
+    again = run(noisy, F, net, parametrization=first.parametrization, transfer="displacement")
+    assert np.array_equal(run(noisy, F, net, parametrization=first.parametrization).vertices, first.vertices)
+    assert np.array_equal(again.icosphere_vertices, first.icosphere_vertices)
+    assert not np.allclose(again.vertices, first.vertices)

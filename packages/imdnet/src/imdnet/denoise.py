@@ -10,10 +10,16 @@ import numpy as np
 import torch
 
 __all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "load_default_model", "run",
-           "fit_to_normals"]
+           "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
 
 #: The shipped default model (see packages/imdnet/MODEL_CARD.md).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetensors"
+
+#: How the network's result goes back to the user's connectivity (see :func:`run`).
+TRANSFERS = ("normals", "displacement")
+#: Vertex-update iterations per transfer when ``refine`` is not given. For "normals", 3 was chosen on the default
+#: model's *training* meshes with ``bench/tune_transfer.py`` (MODEL_CARD.md); "displacement" keeps its 10.
+DEFAULT_REFINE = {"normals": 3, "displacement": 10}
 
 
 def load_default_model(device="cpu", r: int | None = None):
@@ -55,6 +61,9 @@ class DenoiseResult:
         The noisy remeshing the network saw.
     seconds : dict
         Wall time per stage.
+    parametrization : (n', 3) float64 array
+        The spherical map of the validated input (pass it back as ``run(..., parametrization=)`` to denoise the
+        same input again, e.g. with another transfer, without parametrizing it again).
     """
 
     vertices: np.ndarray
@@ -69,6 +78,7 @@ class DenoiseResult:
     vertex_map: np.ndarray | None = None
     centre: np.ndarray | None = None
     scale: float = 1.0
+    parametrization: np.ndarray | None = None
 
     def icosphere_of(self, V_other) -> np.ndarray:
         """Push other positions of the user's vertices (e.g. the clean ground truth) through the same remesh
@@ -94,19 +104,24 @@ def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations:
                          iterations, movable)
 
 
-def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", refine: int = 10,
-        progress=None, parametrization: np.ndarray | None = None) -> DenoiseResult:
+def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "normals",
+        refine: int | None = None, progress=None, parametrization: np.ndarray | None = None) -> DenoiseResult:
     """The full pipeline; :func:`denoise` and :func:`denoise_icosphere` return parts of its result.
 
-    Back to the original connectivity, in two steps:
+    Back to the original connectivity (``transfer``), both through the *denoised normal field*: the network
+    output's vertex normals, interpolated on the icosphere at each input face's spherical centroid.
 
-    1. every input vertex falls in exactly one icosphere cell and is moved by the network's displacement of
-       that cell (exact for one-vertex cells, whose sample *is* the vertex; the vertices of a multi-vertex cell
-       move together by the displacement of their mean, so their noise relative to each other remains);
-    2. ``refine`` iterations of the normal-integration vertex update of the vertices in multi-vertex cells
-       towards the *denoised surface's* normals: each face's target normal is the network output's vertex
-       normal field, interpolated at the face's spherical centroid. This removes the noise that step 1 cannot
-       see (set ``refine=0`` to skip).
+    ``"normals"`` (default)
+        ``refine`` iterations of the normal-integration vertex update (:func:`fit_to_normals`) of every input
+        vertex, **from its noisy position**, towards that field. The network decides the normals, the update
+        their integration; few iterations keep the vertices near the input (the iteration count is the fidelity
+        control: more iterations follow the field further, also where it is smoother than the true surface).
+    ``"displacement"``
+        Every input vertex falls in exactly one icosphere cell and is moved by the network's displacement of
+        that cell (exact for one-vertex cells, whose sample *is* the vertex; the vertices of a multi-vertex cell
+        move together by the displacement of their mean), then ``refine`` iterations of the vertex update of
+        the vertices in multi-vertex cells only. Exact with a perfect network on fine enough grids, but it
+        carries the network's whole error at every vertex.
 
     Parameters
     ----------
@@ -121,8 +136,11 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         Parametrization seed (the result is deterministic).
     device : str
         ``"cpu"`` or ``"cuda"``.
-    refine : int
-        Iterations of step 2 (normal fitting) for the original connectivity.
+    transfer : {"normals", "displacement"}
+        See above.
+    refine : int, optional
+        Vertex-update iterations (default :data:`DEFAULT_REFINE` of ``transfer``; 0: with "normals" the input
+        comes back unchanged, with "displacement" only the cell displacements are applied).
     progress : callable, optional
         ``progress(stage, fraction)``.
     parametrization : (n', 3) float array, optional
@@ -133,6 +151,11 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     import sphparam
     from sphparam.remesh import remesh
 
+    if transfer not in TRANSFERS:
+        raise ValueError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
+    refine = DEFAULT_REFINE[transfer] if refine is None else refine
+    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 0:
+        raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
     times: dict = {}
     notes: list = []
     report = progress or (lambda stage, frac: None)
@@ -175,8 +198,10 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     times["network"] = time.perf_counter() - t
     report("network", 1.0)
     t = time.perf_counter()
-    disp = y - rm.vertices
-    out_clean = Vn + disp[rm.cell_of]
+    if transfer == "normals":
+        out_clean = Vn.copy()
+    else:
+        out_clean = Vn + (y - rm.vertices)[rm.cell_of]
     if refine > 0:
         from imdnet.noise import vertex_normals
         from sphparam.transfer import transfer_back
@@ -185,8 +210,9 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         centroids /= np.linalg.norm(centroids, axis=1, keepdims=True)
         target = transfer_back(rm, centroids, vertex_normals(y, rm.faces))
         target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
-        # vertices alone in their cell already sit exactly where the network put their sample: keep them
-        out_clean = fit_to_normals(out_clean, Fc, target, refine, movable=rm.cell_count[rm.cell_of] > 1)
+        # "displacement": vertices alone in their cell already sit exactly where the network put their sample
+        movable = None if transfer == "normals" else rm.cell_count[rm.cell_of] > 1
+        out_clean = fit_to_normals(out_clean, Fc, target, refine, movable=movable)
     vmap = fixes["vertex_map"]
     out = V_in.copy()
     kept = vmap >= 0
@@ -195,7 +221,8 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     report("transfer", 1.0)
     return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
-                         notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale))
+                         notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale),
+                         parametrization=S)
 
 
 def denoise(V, F, model=None, **kwargs) -> np.ndarray:
