@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from _noisy import noisy_map
+
 from imdnet.checkpoint import load_model
 from imdnet.denoise import DEFAULT_MODEL, DEFAULT_REFINE, run
 from imdnet.metrics import angular_error, distance_error

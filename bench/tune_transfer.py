@@ -3,9 +3,9 @@
 Chooses `imdnet.denoise.DEFAULT_REFINE["normals"]` on meshes that are neither the model's validation meshes (which
 `bench/eval_denoise.py` reports on) nor, ideally, its training shapes (on those the network is better than on
 new shapes, which favours following it further): give mesh files or folders (e.g. fresh procedural shapes,
-`imd dataset synth 20 DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise level b (Gaussian along normals,
-σ = b · mean edge length, noise seed = level index), the noisy copy is parametrized once (cached with --cache) and
-denoised with `imdnet.denoise.run` for each transfer:
+`imd dataset synth 20 DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise
+level b (Gaussian along normals, σ = b · mean edge length, noise seed = level index), the noisy copy is
+parametrized once (cached with --cache) and denoised with `imdnet.denoise.run` for each transfer:
   normals k   the vertex update from the noisy positions towards the network's normal field, k iterations;
   displ. 10   the cell displacements, then 10 iterations on multi-vertex cells (the previous default);
   no net k    the "normals" transfer with the identity instead of the network (the normals of the noisy
@@ -13,8 +13,8 @@ denoised with `imdnet.denoise.run` for each transfer:
 Prints, per b and transfer, the mean E_θ (original connectivity, vs the clean mesh) and on how many meshes it is
 below the noisy input's.
 
-Usage: python bench/tune_transfer.py [MESHES...] [--model M] [--iterations 1,2,3,5,10] [--levels 0.1,0.2,0.5]
-                                     [--max-vertices 20000] [--cache DIR] [--shapes a,b]
+Usage: python bench/tune_transfer.py [MESHES...] [--model M] [--iterations 1,2,3,5,10]
+                                     [--levels 0.1,0.2,0.5] [--max-vertices 20000] [--cache DIR] [--shapes a,b]
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-
 from _noisy import noisy_map
+
 from imdnet.checkpoint import load_model
 from imdnet.data.build import find_meshes
 from imdnet.denoise import DEFAULT_MODEL, run
