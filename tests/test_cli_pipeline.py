@@ -55,12 +55,28 @@ def test_train_resume_finishes_the_remaining_epochs(pipeline):
     assert json.loads((pipeline / "run" / "last" / "state.json").read_text())["epoch"] == 2
 
 
-@pytest.mark.parametrize("option, value", [("--features", "normals"), ("--loss-weighting", "foo")])
+@pytest.mark.parametrize("option, value", [("--features", "normals"), ("--loss-weighting", "foo"),
+                                           ("--val-shapes", "b0,nosuch"), ("--val-shapes", "b0,b1,b2")])
 def test_train_bad_option_exit_2_and_no_run_folder(pipeline, tmp_path, option, value):
     res = runner.invoke(app, ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2",
                               "--widths", "4,6", "--epochs", "1", option, value])
-    assert res.exit_code == 2 and value in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    word = {"b0,nosuch": "nosuch", "b0,b1,b2": "nothing left to train on"}.get(value, value)
+    assert res.exit_code == 2 and word in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+def test_train_with_explicit_validation_shapes(pipeline, tmp_path):
+    args = ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2", "--widths", "4,6",
+            "--batch-size", "2", "--samples-per-shape", "1"]
+    res = runner.invoke(app, [*args, "--epochs", "1", "--val-shapes", "b2,b0"])
+    assert res.exit_code == 0, res.output
+    state = json.loads((tmp_path / "run" / "last" / "state.json").read_text())
+    assert state["val_shapes"] == ["b0", "b2"] and state["train_shapes"] == ["b1"]
+    # the hash split of the same names differs, so resuming without the option is refused
+    res = runner.invoke(app, [*args, "--epochs", "2", "--resume"])
+    assert res.exit_code == 2 and "validated on ['b0', 'b2']" in res.stderr, res.stderr
+    res = runner.invoke(app, [*args, "--epochs", "2", "--resume", "--val-shapes", "b0,b2"])
+    assert res.exit_code == 0 and json.loads((tmp_path / "run" / "last" / "state.json").read_text())["epoch"] == 1
 
 
 def test_train_laplacian_features_with_relative_loss(pipeline, tmp_path):

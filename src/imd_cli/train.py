@@ -42,6 +42,8 @@ def train_command(
     max_steps: int = typer.Option(0, "--max-steps-per-epoch", help="Cap the steps per epoch (0: all)."),
     param_source: str = typer.Option("clean", "--param-source",
                                      help="clean: the stored map; noisy: parametrize every noisy sample (paper)."),
+    val_shapes: str = typer.Option("", "--val-shapes", help="Comma-separated validation shapes (default: a hash "
+                                   "split of the names, 20 %)."),
     init: Path = typer.Option(None, "--init", help="Start from this model's weights (fine-tuning; same "
                               "architecture and widths, any -r)."),
 ) -> None:
@@ -72,7 +74,8 @@ def train_command(
                           noise_levels=_levels(noise),
                           samples_per_shape=samples_per_shape, seed=seed, device=dev, amp=amp,
                           max_steps_per_epoch=max_steps, param_source=param_source,
-                          init=str(init) if init is not None else "")
+                          init=str(init) if init is not None else "",
+                          val_shapes=[n for n in val_shapes.split(",") if n])
         if param_source not in ("clean", "noisy"):
             raise ValueError(f"--param-source must be clean or noisy, got {param_source!r}")
 

@@ -56,6 +56,9 @@ class TrainConfig:
     # costs more than 1. Validation losses are never weighted.
     loss_weighting: str = "none"
     shapes: list = field(default_factory=list)  # empty: every shape of the dataset
+    # empty: the hash split of the shape names (`split_shapes` with val_fraction and seed); else exactly these
+    # shapes validate and every other one trains (a fixed held-out set when shapes are added to a dataset)
+    val_shapes: list = field(default_factory=list)
     init: str = ""  # a model file whose weights start a new run (fine-tuning, e.g. at another r)
 
     def model(self) -> IMDNet:
@@ -76,6 +79,20 @@ def _dataset_files(cfg: TrainConfig) -> list[Path]:
     if len(names) < 2:
         raise ValueError(f"{folder}: need at least 2 shapes for a train/validation split, found {len(names)}")
     return [folder / f"{n}.npz" for n in names]
+
+
+def _split(cfg: TrainConfig, names: list) -> tuple[list, list]:
+    """(train, validation) shape names: ``cfg.val_shapes`` if given, else the hash split."""
+    if not cfg.val_shapes:
+        return split_shapes(names, cfg.val_fraction, cfg.seed)
+    unknown = sorted(set(cfg.val_shapes) - set(names))
+    if unknown:
+        raise ValueError(f"validation shapes not among the training data's shapes: {unknown}")
+    val = sorted(set(cfg.val_shapes))
+    train = sorted(set(names) - set(val))
+    if not train:
+        raise ValueError("every shape is a validation shape: nothing left to train on")
+    return train, val
 
 
 def _dist():
@@ -188,13 +205,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {cfg.loss_weighting!r}")
     if cfg.features not in FEATURES:
         raise ValueError(f"features must be one of {FEATURES}, got {cfg.features!r}")
+    files = _dataset_files(cfg)
+    train_names, val_names = _split(cfg, [f.stem for f in files])
     world, rank = _dist()
     device = torch.device(cfg.device)
     out = Path(cfg.out)
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-    files = _dataset_files(cfg)
-    train_names, val_names = split_shapes([f.stem for f in files], cfg.val_fraction, cfg.seed)
     by_name = {f.stem: f for f in files}
     train_ds = DenoisingSamples([by_name[n] for n in train_names], cfg.r, cfg.noise_levels, cfg.samples_per_shape,
                                 cfg.seed, cfg.rotate, param_source=cfg.param_source)
@@ -215,11 +232,15 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     state = {"epoch": -1, "step": 0, "best_val": math.inf, "history": [], "config": asdict(cfg),
              "train_shapes": train_names, "val_shapes": val_names, "seconds": 0.0}
     if resume and (out / "last" / "state.json").is_file():
-        saved = json.loads((out / "last" / "state.json").read_text())["config"]
+        saved_state = json.loads((out / "last" / "state.json").read_text())
+        saved = saved_state["config"]
         was = (saved.get("r"), list(saved.get("widths", [])), saved.get("features", "positions"))
         if was != (cfg.r, list(cfg.widths), cfg.features):
             raise ValueError(f"{out}: the checkpoint was trained with r={was[0]}, widths={was[1]}, "
                              f"features={was[2]}; start a new --out or use the same settings")
+        if saved_state.get("val_shapes", val_names) != val_names:
+            raise ValueError(f"{out}: the checkpoint validated on {saved_state['val_shapes']}, this run would on "
+                             f"{val_names}; start a new --out or use the same shapes")
         state = load_checkpoint(out / "last", model, opt)
     scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
     for epoch in range(state["epoch"] + 1, cfg.epochs):
