@@ -2,8 +2,9 @@
 
 Tables printed:
   1. training step (forward + backward + Adam) time and peak RSS at r=5 and r=6, batch 8, paper widths;
-  2. `imdnet.denoise.run` on a ~15k-vertex shared mesh at the default model's r and at r=6: time and peak
-     RSS per stage (target on the 2-core reference machine: <= 10 s end to end at r=6).
+  2. `imdnet.denoise.run` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
+     at and at r=6 (each once): time and peak RSS per stage (target on the 2-core reference machine: <= 10 s
+     end to end at r=6).
 
 Usage: python bench/bench_imdnet.py [--levels 5,6] [--batch 8] [--skip-train] [--skip-denoise]
 """
@@ -99,8 +100,12 @@ def main():
         mesh = min(entries, key=lambda e: abs(e["vertices"] - 15_000))
         print("\n## imd denoise end to end (fresh process each; stage: seconds / peak RSS after it)")
         print("| mesh | vertices | r | total s | stages | peak RSS MB |\n|---|---|---|---|---|---|")
-        for r in ("default", "6"):
-            subprocess.run([*me, "--_denoise", str(SHARED / mesh["file"]), r], check=True)
+        from imdnet.checkpoint import load_model
+
+        model, info = load_model(DEFAULT_MODEL)
+        # the model's own level, the level it was trained at (if it was re-instantiated) and r=6, once each
+        for r in sorted({model.r, int(info.get("r_trained", model.r)), 6}):
+            subprocess.run([*me, "--_denoise", str(SHARED / mesh["file"]), str(r)], check=True)
 
 
 if __name__ == "__main__":

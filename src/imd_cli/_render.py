@@ -25,7 +25,8 @@ def _pyvista(path: Path, grid, size):
             kw = {"smooth_shading": False, "color": "#b8c7d9"}
             if p.get("scalars") is not None:
                 kw = {"scalars": np.asarray(p["scalars"]), "cmap": "inferno", "clim": p.get("clim"),
-                      "scalar_bar_args": {"title": p.get("scalar_title", "")}}
+                      "scalar_bar_args": {"title": p.get("scalar_title", ""), "n_labels": 3, "fmt": "%.1e",
+                                          "position_x": 0.2, "position_y": 0.04, "width": 0.6}}
             plotter.add_mesh(mesh, **kw)
             plotter.add_text(p["title"], font_size=10)
             plotter.camera_position = "iso"

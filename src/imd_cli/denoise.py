@@ -113,8 +113,9 @@ def denoise_command(
                 panels = [{"title": "input", "V": V, "F": F}, {"title": "denoised (IMD-Net)", "V": Vout, "F": Fout}]
                 if Vgt is not None:
                     err = np.linalg.norm(res.vertices - Vgt, axis=1)
-                    panels.append({"title": "error |v - v_gt|", "V": res.vertices, "F": F, "scalars": err,
-                                   "clim": (0.0, float(np.percentile(err, 99)) or 1.0), "scalar_title": "error"})
+                    panels.append({"title": "error: distance to ground truth", "V": res.vertices, "F": F,
+                                   "scalars": err,
+                                   "clim": (0.0, float(np.percentile(err, 99)) or 1.0), "scalar_title": "distance"})
                     panels.append({"title": "ground truth", "V": Vgt, "F": F})
                 stats["render_backend"] = render_png(render, panels)
         if report is not None:

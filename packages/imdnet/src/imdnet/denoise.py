@@ -17,8 +17,10 @@ DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetenso
 
 #: How the network's result goes back to the user's connectivity (see :func:`run`).
 TRANSFERS = ("normals", "displacement")
-#: Vertex-update iterations per transfer when ``refine`` is not given. For "normals", 3 was chosen on the default
-#: model's *training* meshes with ``bench/tune_transfer.py`` (MODEL_CARD.md); "displacement" keeps its 10.
+#: Vertex-update iterations per transfer when ``refine`` is not given. For "normals", 3: the best at low noise
+#: (b = 0.1) on the default model's 25 training shared meshes with ``bench/tune_transfer.py``, where following the
+#: network further over-smooths; more iterations win at b >= 0.2 (MODEL_CARD.md, "Back to the original
+#: connectivity": pass ``refine=10`` for heavy noise). "displacement" keeps its 10.
 DEFAULT_REFINE = {"normals": 3, "displacement": 10}
 
 
