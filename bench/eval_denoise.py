@@ -90,9 +90,9 @@ def main():
         sel = [r for r in rows if r[2] == b]
         m = np.mean(np.array([r[3:11] for r in sel], dtype=float), axis=0)
         ok = all(r[4] < r[3] and r[8] < r[7] for r in sel)
-        verdict = "yes" if ok else "no: " + ", ".join(
-            r[0] + ("" if r[4] < r[3] else " (original)") + ("" if r[8] < r[7] else " (icosphere)")
-            for r in sel if not (r[4] < r[3] and r[8] < r[7]))
+        worse = [(r[0], [c for c, up in (("original", r[4] >= r[3]), ("icosphere", r[8] >= r[7])) if up])
+                 for r in sel]
+        verdict = "yes" if ok else "no: " + ", ".join(f"{n} ({', '.join(cs)})" for n, cs in worse if cs)
         print(f"| {b:g} | {len(sel)} | {m[0]:.2f}° → {m[1]:.2f}° | {m[7]:.2f}° | {m[4]:.2f}° → {m[5]:.2f}° "
               f"| {verdict} |")
 
