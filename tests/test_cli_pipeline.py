@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 import icosphere
 from imd_cli.app import app
 from imdnet.checkpoint import load_model, save_model
-from imdnet.denoise import denoise
+from imdnet.denoise import DEFAULT_REFINE, denoise
 from imdnet.models import IMDNet
 from sphparam.io import load_mesh, save_mesh
 
@@ -115,7 +115,9 @@ def test_denoise_both_connectivities_and_report(tmp_path, pipeline):
     assert Vo.shape == V.shape
     stats = json.loads(rep.read_text())
     assert stats["r"] == 2 and stats["E_theta_noisy"] > 0 and "network" in stats["seconds"]
-    assert stats["transfer"] == "normals"
+    k = DEFAULT_REFINE["normals"]
+    assert stats["transfer"] == "normals" and stats["refine"] == k
+    assert f"normals transfer, {k} iterations" in " ".join(res.stdout.split())  # the summary line (may wrap)
     # the other transfer, through the CLI, is the Python API's
     out3 = tmp_path / "displ.ply"
     res = runner.invoke(app, ["denoise", str(src), "-o", str(out3), "--model", str(model), "--transfer",
@@ -183,3 +185,11 @@ def test_model_file_garbage_is_a_clear_error(tmp_path):
     bad.write_bytes(bad.read_bytes()[:100])
     res = runner.invoke(app, ["denoise", str(src), "-o", str(tmp_path / "o.ply"), "--model", str(bad)])
     assert res.exit_code == 2 and "truncated" in res.stderr and "Traceback" not in res.output
+
+
+def test_denoise_help_states_the_default_iterations():
+    res = runner.invoke(app, ["denoise", "--help"], terminal_width=200)
+    text = " ".join(res.stdout.replace("│", " ").split())
+    assert res.exit_code == 0
+    assert (f"default: {DEFAULT_REFINE['normals']} for normals, {DEFAULT_REFINE['displacement']} for displacement"
+            in text), text

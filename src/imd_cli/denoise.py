@@ -39,7 +39,7 @@ def denoise_command(
         import torch
 
         from imdnet.checkpoint import load_model
-        from imdnet.denoise import TRANSFERS, load_default_model, run
+        from imdnet.denoise import DEFAULT_REFINE, TRANSFERS, load_default_model, run
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
 
         if connectivity not in ("original", "icosphere"):
@@ -96,6 +96,7 @@ def denoise_command(
             save_mesh(out, Vout, Fout)
         stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
                  "connectivity": connectivity, "transfer": transfer,
+                 "refine": DEFAULT_REFINE[transfer] if refine is None else refine,
                  "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
         if repaired is not None:
             stats["repair_notes"] = repaired.notes
@@ -121,8 +122,9 @@ def denoise_command(
         if report is not None:
             write_json_atomic(report, stats)
     parts = ", ".join(f"{k} {v:.2f} s" for k, v in stages.times.items())
-    line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({connectivity}); {parts}; " \
-           f"total {stages.total:.2f} s"
+    how = f"original, {stats['transfer']} transfer, {stats['refine']} iterations" if connectivity == "original" \
+        else connectivity
+    line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
     if Vgt is not None:
         line += f"; E_θ {stats['E_theta_noisy']:.2f}° → {stats['E_theta']:.2f}°"
     Console().print(line, highlight=False)
