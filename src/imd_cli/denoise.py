@@ -39,7 +39,7 @@ def denoise_command(
         import torch
 
         from imdnet.checkpoint import load_model
-        from imdnet.denoise import DEFAULT_REFINE, TRANSFERS, load_default_model, run
+        from imdnet.denoise import TRANSFERS, load_default_model, run
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
 
         if connectivity not in ("original", "icosphere"):
@@ -95,8 +95,7 @@ def denoise_command(
                 Vout, Fout = res.icosphere_vertices, res.icosphere_faces
             save_mesh(out, Vout, Fout)
         stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
-                 "connectivity": connectivity, "transfer": transfer,
-                 "refine": DEFAULT_REFINE[transfer] if refine is None else refine,
+                 "connectivity": connectivity, "transfer": res.transfer, "refine": res.refine,
                  "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
         if repaired is not None:
             stats["repair_notes"] = repaired.notes

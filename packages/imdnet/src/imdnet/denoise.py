@@ -66,6 +66,10 @@ class DenoiseResult:
     parametrization : (n', 3) float64 array
         The spherical map of the validated input (pass it back as ``run(..., parametrization=)`` to denoise the
         same input again, e.g. with another transfer, without parametrizing it again).
+    transfer : str
+        The transfer used (see :func:`run`).
+    refine : int
+        The vertex-update iterations used (``DEFAULT_REFINE[transfer]`` when none were given).
     """
 
     vertices: np.ndarray
@@ -81,6 +85,8 @@ class DenoiseResult:
     centre: np.ndarray | None = None
     scale: float = 1.0
     parametrization: np.ndarray | None = None
+    transfer: str = "normals"
+    refine: int = 0
 
     def icosphere_of(self, V_other) -> np.ndarray:
         """Push other positions of the user's vertices (e.g. the clean ground truth) through the same remesh
@@ -224,7 +230,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
                          notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale),
-                         parametrization=S)
+                         parametrization=S, transfer=transfer, refine=int(refine))
 
 
 def denoise(V, F, model=None, **kwargs) -> np.ndarray:
