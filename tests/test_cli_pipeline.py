@@ -56,6 +56,7 @@ def test_train_resume_finishes_the_remaining_epochs(pipeline):
 
 
 @pytest.mark.parametrize("option, value", [("--features", "normals"), ("--loss-weighting", "foo"),
+                                           ("--normal-weight", "-0.5"),
                                            ("--val-shapes", "b0,nosuch"), ("--val-shapes", "b0,b1,b2")])
 def test_train_bad_option_exit_2_and_no_run_folder(pipeline, tmp_path, option, value):
     res = runner.invoke(app, ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2",

@@ -31,6 +31,8 @@ def train_command(
     batch_size: int = typer.Option(8, "--batch-size"),
     lr: float = typer.Option(4.5e-4, "--lr"),
     alpha: float = typer.Option(10.0, "--alpha", help="Weight of the curvature loss."),
+    normal_weight: float = typer.Option(0.0, "--normal-weight", help="Weight β of an extra face-normal loss "
+                                        "(≈ mean normal angle in radians; 0: the paper's loss)."),
     loss_weighting: str = typer.Option("none", "--loss-weighting",
                                        help="none (paper) | relative (each sample's loss / its noisy input's)."),
     noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Noise levels b (σ = b · mean edge length)."),
@@ -70,7 +72,8 @@ def train_command(
         dev = f"cuda:{local}" if device == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1 else device
         cfg = TrainConfig(data=str(data), out=str(out), r=r, widths=w, arch=arch, features=features,
                           epochs=epochs,
-                          batch_size=batch_size, lr=lr, alpha=alpha, loss_weighting=loss_weighting,
+                          batch_size=batch_size, lr=lr, alpha=alpha, normal_weight=normal_weight,
+                          loss_weighting=loss_weighting,
                           noise_levels=_levels(noise),
                           samples_per_shape=samples_per_shape, seed=seed, device=dev, amp=amp,
                           max_steps_per_epoch=max_steps, param_source=param_source,

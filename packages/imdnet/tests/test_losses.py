@@ -15,9 +15,11 @@ from imdnet.losses import (
     curvature_loss,
     edge_mean_curvature,
     edge_topology,
+    normal_loss,
     position_loss,
     total_loss,
 )
+from imdnet.metrics import angular_error
 
 # ----------------------------------------------------------------------------------------------------------
 # fixtures made in code
@@ -435,12 +437,97 @@ def test_total_loss_parts_and_batch_mean():
     P, T = torch.tensor(np.stack([V, X])), torch.tensor(np.stack([W, W]))
     terms = total_loss(P, T, F, alpha=10.0)
     assert isinstance(terms, LossTerms)
-    total, pos, cur = terms
+    total, pos, cur, nrm = terms
     assert torch.equal(pos, position_loss(P, T)) and torch.equal(cur, curvature_loss(P, T, F))
-    assert float(total) == pytest.approx(float(pos + 10.0 * cur), rel=1e-15)
+    assert torch.equal(nrm, normal_loss(P, T, F))
+    assert torch.equal(total, pos + 10.0 * cur)  # beta = 0: exactly the paper's loss
     per_sample = [total_loss(P[i], T[i], F, alpha=10.0).total for i in range(2)]
     assert float(total) == pytest.approx(float(sum(per_sample) / 2), rel=1e-13)
     assert torch.equal(total_loss(P, T, F, alpha=0.0).total, pos)
+    with_normals = total_loss(P, T, F, alpha=10.0, beta=0.5)
+    assert float(with_normals.total) == pytest.approx(float(pos + 10.0 * cur + 0.5 * nrm), rel=1e-15)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# face-normal loss
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _slow_normal_loss(P: np.ndarray, T: np.ndarray, F: np.ndarray, delta: float) -> float:
+    """Face by face with numpy unit normals (no eps guard: for meshes without tiny faces)."""
+    total = 0.0
+    for f in F:
+        n = [np.cross(X[f[1]] - X[f[0]], X[f[2]] - X[f[0]]) for X in (P, T)]
+        n = [v / np.linalg.norm(v) for v in n]
+        total += math.sqrt(float(np.sum((n[0] - n[1]) ** 2)) + delta**2) - delta
+    return total / len(F)
+
+
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+def test_normal_loss_matches_face_loop(dtype, tol):
+    V, F = bumpy_sphere(2, seed=20)
+    W, _ = bumpy_sphere(2, seed=21)
+    for delta in (1e-3, 0.1):
+        ref = _slow_normal_loss(V, W, F, delta)
+        P, T = torch.tensor(V, dtype=dtype), torch.tensor(W, dtype=dtype)
+        got = float(normal_loss(P, T, F, delta=delta, eps=0.0))
+        assert got == pytest.approx(ref, rel=tol)
+
+
+def test_normal_loss_is_the_mean_angle_for_small_rotations():
+    """Rotating a mesh by θ turns each face normal by at most θ: the loss ≈ E_θ in radians, to O(θ²) relative."""
+    V, F = bumpy_sphere(2, seed=22)
+    for theta in (1e-3, 0.02, 0.3):
+        c, s = math.cos(theta), math.sin(theta)
+        R = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+        P, T = torch.tensor(V @ R.T), torch.tensor(V)
+        got = float(normal_loss(P, T, F, delta=1e-12, eps=0.0))
+        assert 0.0 < got <= 2.0 * math.sin(theta / 2.0)
+        assert got == pytest.approx(math.radians(angular_error(P, T, F)), rel=theta**2)
+
+
+def test_normal_loss_identities():
+    V, F = bumpy_sphere(2, seed=23)
+    W, _ = bumpy_sphere(2, seed=24)
+    P, T = torch.tensor(V), torch.tensor(W)
+    assert float(normal_loss(T, T, F)) == 0.0
+    base = float(normal_loss(P, T, F))
+    assert base > 0.0
+    # invariant to a common scale and to translating either mesh (normals only)
+    assert float(normal_loss(3.0 * P, 3.0 * T, F)) == pytest.approx(base, rel=1e-12)
+    assert float(normal_loss(P + 5.0, T - 2.0, F)) == pytest.approx(base, rel=1e-12)
+    # a face whose normal is reversed contributes sqrt(4 + δ²) - δ, the largest possible term
+    X = T.clone()
+    a, b, c = F[0]
+    X[a] = X[b] + X[c] - X[a]  # reflect vertex a through the midpoint of b and c: face 0 turns over
+    per_face = _slow_normal_loss(X.numpy(), T.numpy(), F[:1], 1e-3)
+    assert per_face == pytest.approx(math.sqrt(4.0 + 1e-6) - 1e-3, rel=1e-9)
+    assert float(normal_loss(X, T, F)) <= math.sqrt(4.0 + 1e-6) - 1e-3
+
+
+def test_normal_loss_gradcheck_and_no_target_gradient():
+    V, F = bumpy_sphere(1, seed=25)
+    W, _ = bumpy_sphere(1, seed=26)
+    P = torch.tensor(V, requires_grad=True)
+    T = torch.tensor(W, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda p: normal_loss(p, T.detach(), F, delta=0.05), (P,))
+    assert torch.autograd.gradcheck(lambda p: total_loss(p, T.detach(), F, alpha=3.0, beta=0.5).total, (P,))
+    normal_loss(P, T, F).backward()
+    assert T.grad is None and bool(torch.isfinite(P.grad).all())
+    # at the target the gradient vanishes (the guard makes the loss quadratic there)
+    X = torch.tensor(W, requires_grad=True)
+    normal_loss(X, torch.tensor(W), F).backward()
+    assert float(X.grad.abs().max()) == 0.0
+
+
+@pytest.mark.parametrize("case", ["sliver", "coincident", "collapsed"])
+def test_normal_loss_finite_on_degenerate_faces(case):
+    F, meshes = degenerate_meshes()
+    V0, _ = icosphere.icosphere(1)
+    P = torch.tensor(meshes[case], requires_grad=True)
+    loss = normal_loss(P, torch.tensor(np.array(V0)), F)
+    (g,) = torch.autograd.grad(loss, P)
+    assert torch.isfinite(loss) and bool(torch.isfinite(g).all())
 
 
 def test_topology_object_can_replace_faces():
@@ -475,6 +562,14 @@ def test_loss_argument_checks():
         total_loss(P, P, F, alpha="10")
     with pytest.raises(ValueError, match="alpha"):
         total_loss(P, P, F, alpha=-1.0)
+    with pytest.raises(TypeError, match="beta"):
+        total_loss(P, P, F, beta=None)
+    with pytest.raises(ValueError, match="beta"):
+        total_loss(P, P, F, beta=float("inf"))
+    with pytest.raises(ValueError, match="delta"):
+        normal_loss(P, P, F, delta=0.0)
+    with pytest.raises(TypeError, match="delta"):
+        total_loss(P, P, F, delta="1e-3")
     with pytest.raises(ValueError, match="eps"):
         edge_mean_curvature(P, F, eps=-1e-12)
     with pytest.raises(TypeError, match="V must be a torch.Tensor"):

@@ -47,6 +47,30 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tiny_dataset, tmp_pa
     assert [h["train_loss"] for h in full["history"]] == [h["train_loss"] for h in resumed["history"]]
 
 
+def test_normal_weight_enters_the_training_and_validation_loss(tiny_dataset, tmp_path):
+    from imdnet.data.samples import DenoisingSamples
+    from imdnet.losses import normal_loss, total_loss
+    from imdnet.training import evaluate
+
+    state = train(_cfg(tiny_dataset, tmp_path / "run", epochs=3, normal_weight=0.01))
+    losses = [h["train_loss"] for h in state["history"]]
+    assert state["config"]["normal_weight"] == 0.01 and losses[-1] < losses[0], losses
+    model, _ = load_model(tmp_path / "run" / "last")
+    ds = DenoisingSamples(sorted(Path(tiny_dataset).glob("*.npz"))[:2], 2, (0.5,), 1, 0, False, fixed=True)
+    import icosphere
+
+    faces = torch.as_tensor(icosphere.icosphere(2)[1].copy())
+    noisy, clean = torch.stack([ds[i][0] for i in range(len(ds))]), torch.stack([ds[i][1] for i in range(len(ds))])
+    with torch.no_grad():
+        pred = model(noisy)
+        want = float(total_loss(pred, clean, faces).total + 0.01 * normal_loss(pred, clean, faces))
+    got = evaluate(model, ds, faces, batch_size=len(ds), beta=0.01)["loss"]
+    assert got == pytest.approx(want, rel=1e-5) and got > evaluate(model, ds, faces, batch_size=len(ds))["loss"]
+    with pytest.raises(ValueError, match="normal_weight"):
+        train(_cfg(tiny_dataset, tmp_path / "bad", normal_weight=-1.0))
+    assert not (tmp_path / "bad").exists()
+
+
 def test_resume_with_other_settings_is_refused(tiny_dataset, tmp_path):
     train(_cfg(tiny_dataset, tmp_path / "run", epochs=1))
     with pytest.raises(ValueError, match="widths"):

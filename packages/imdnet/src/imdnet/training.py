@@ -36,6 +36,9 @@ class TrainConfig:
     batch_size: int = 8
     lr: float = 4.5e-4
     alpha: float = 10.0
+    # weight β of the face-normal term (imdnet.losses.normal_loss, ≈ the mean normal angle in radians) added to
+    # the paper's L_pos + α L_cur; 0 is the paper's loss
+    normal_weight: float = 0.0
     seed: int = 0
     noise_levels: tuple = (0.1, 0.2, 0.5)
     samples_per_shape: int = 4
@@ -118,8 +121,9 @@ def _collate(ds: DenoisingSamples, idx, device):
 
 @torch.no_grad()
 def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: float = 10.0, batch_size: int = 8,
-             device="cpu") -> dict:
-    """Loss, E_θ (degrees) and E_D on a sample set, overall and per noise level (remeshing domain)."""
+             device="cpu", beta: float = 0.0) -> dict:
+    """Loss (``L_pos + alpha L_cur + beta L_nrm``), E_θ (degrees) and E_D on a sample set, overall and per noise
+    level (remeshing domain)."""
     from imdnet.losses import edge_topology, total_loss
     from imdnet.metrics import angular_error, distance_error
 
@@ -131,7 +135,7 @@ def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: fl
     for idx in _batches(np.arange(len(ds)), batch_size):
         noisy, clean, level = _collate(ds, idx, device)
         pred = model(noisy)
-        loss = total_loss(pred, clean, topo, alpha).total.item()
+        loss = total_loss(pred, clean, topo, alpha, beta=beta).total.item()
         ea = torch.as_tensor(angular_error(pred, clean, faces)).reshape(-1).cpu()
         ed = torch.as_tensor(distance_error(pred, clean)).reshape(-1).cpu()
         ea0 = torch.as_tensor(angular_error(noisy, clean, faces)).reshape(-1).cpu()
@@ -158,12 +162,13 @@ def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
     from imdnet.losses import total_loss
 
     if cfg.loss_weighting == "none":
-        return total_loss(pred, clean, topo, cfg.alpha).total
+        return total_loss(pred, clean, topo, cfg.alpha, beta=cfg.normal_weight).total
     per = []
     for p, x, c in zip(pred, noisy, clean):
         with torch.no_grad():
-            ref = total_loss(x.float(), c, topo, cfg.alpha).total.clamp_min(torch.finfo(torch.float32).tiny)
-        per.append(total_loss(p, c, topo, cfg.alpha).total / ref)
+            ref = total_loss(x.float(), c, topo, cfg.alpha, beta=cfg.normal_weight).total.clamp_min(
+                torch.finfo(torch.float32).tiny)
+        per.append(total_loss(p, c, topo, cfg.alpha, beta=cfg.normal_weight).total / ref)
     return torch.stack(per).mean()
 
 
@@ -203,6 +208,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
 
     if cfg.loss_weighting not in LOSS_WEIGHTINGS:
         raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {cfg.loss_weighting!r}")
+    if not (math.isfinite(cfg.normal_weight) and cfg.normal_weight >= 0):
+        raise ValueError(f"normal_weight must be finite and >= 0, got {cfg.normal_weight}")
     if cfg.features not in FEATURES:
         raise ValueError(f"features must be one of {FEATURES}, got {cfg.features!r}")
     files = _dataset_files(cfg)
@@ -276,7 +283,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
             if progress and rank == 0:
                 progress({"epoch": epoch, "step": step + 1, "steps": len(batches), "loss": losses[-1],
                           "samples_per_s": len(idx) / (time.perf_counter() - ts)})
-        val = evaluate(model, val_ds, faces, cfg.alpha, cfg.batch_size, device) if val_ds is not None else None
+        val = evaluate(model, val_ds, faces, cfg.alpha, cfg.batch_size, device, cfg.normal_weight) \
+            if val_ds is not None else None
         state["epoch"] = epoch
         state["seconds"] += time.perf_counter() - t0
         state["history"].append({"epoch": epoch, "train_loss": float(np.mean(losses)) if losses else None,

@@ -1,4 +1,5 @@
-"""Total loss :math:`L_{tot} = L_{pos} + \\alpha L_{cur}` of the IMD-Net paper (§III-C)."""
+"""Total loss :math:`L_{tot} = L_{pos} + \\alpha L_{cur}` of the IMD-Net paper (§III-C), optionally
+:math:`+ \\beta L_{nrm}` (:func:`~imdnet.losses.normal_loss`, not in the paper)."""
 
 from __future__ import annotations
 
@@ -9,22 +10,26 @@ from typing import NamedTuple
 import torch
 
 from .curvature import DEFAULT_EPS, _check_eps, _curvature_mse, _topology_for
+from .normal import DEFAULT_DELTA, _check_delta, _normal_term
 from .position import _check_vertex_pair
 
 __all__ = ["LossTerms", "total_loss"]
 
 
 class LossTerms(NamedTuple):
-    """The total loss and its two parts, each a ``()`` tensor (``total`` is the one to backpropagate)."""
+    """The total loss and its parts, each a ``()`` tensor (``total`` is the one to backpropagate)."""
 
     total: torch.Tensor
     position: torch.Tensor
     curvature: torch.Tensor
+    normal: torch.Tensor
 
 
 def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: float = 10.0,
-               eps: float = DEFAULT_EPS) -> LossTerms:
-    r"""IMD-Net training loss :math:`L_{tot} = L_{pos} + \alpha \cdot L_{cur}`.
+               eps: float = DEFAULT_EPS, beta: float = 0.0, delta: float = DEFAULT_DELTA) -> LossTerms:
+    r"""IMD-Net training loss :math:`L_{tot} = L_{pos} + \alpha \cdot L_{cur} + \beta \cdot L_{nrm}`.
+
+    With ``beta = 0`` (the default) this is the paper's loss.
 
     Parameters
     ----------
@@ -38,19 +43,26 @@ def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: f
         Weight of the curvature term, ``>= 0`` (paper: 10).
     eps : float, optional
         Face-normal normalisation guard, see :func:`~imdnet.losses.edge_mean_curvature`.
+    beta : float, optional
+        Weight of the face-normal term :func:`~imdnet.losses.normal_loss`, ``>= 0`` (not in the paper).
+    delta : float, optional
+        Guard of the face-normal term, ``> 0``.
 
     Returns
     -------
     terms : LossTerms
-        Named tuple ``(total, position, curvature)`` of ``()`` tensors with
-        ``total == position + alpha * curvature``; the parts keep their graph (detach them for logging).
+        Named tuple ``(total, position, curvature, normal)`` of ``()`` tensors with
+        ``total == position + alpha * curvature + beta * normal`` (exactly ``position + alpha * curvature``
+        when ``beta == 0``; ``normal`` is computed and reported either way); the parts keep their graph
+        (detach them for logging).
 
     Raises
     ------
     TypeError
-        If ``alpha`` is not a real number, or on bad tensors (see :func:`~imdnet.losses.position_loss`).
+        If ``alpha``, ``beta`` or ``delta`` is not a real number, or on bad tensors (see
+        :func:`~imdnet.losses.position_loss`).
     ValueError
-        If ``alpha`` is negative or not finite, or on bad shapes / faces.
+        If ``alpha`` or ``beta`` is negative or not finite, ``delta`` not positive, or on bad shapes / faces.
 
     Examples
     --------
@@ -66,13 +78,19 @@ def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: f
     >>> pred.grad.shape
     torch.Size([162, 3])
     """
-    if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real):
-        raise TypeError(f"alpha must be a real number, got {type(alpha).__name__}")
-    if not (math.isfinite(alpha) and alpha >= 0):
-        raise ValueError(f"alpha must be finite and >= 0, got {alpha}")
+    for name, w in (("alpha", alpha), ("beta", beta)):
+        if isinstance(w, bool) or not isinstance(w, numbers.Real):
+            raise TypeError(f"{name} must be a real number, got {type(w).__name__}")
+        if not (math.isfinite(w) and w >= 0):
+            raise ValueError(f"{name} must be finite and >= 0, got {w}")
     eps = _check_eps(eps)
+    delta = _check_delta(delta)
     pred, target = _check_vertex_pair(pred, target)  # (B, N_v, 3)
     topo = _topology_for(pred, faces)
     l_pos = (pred - target).square().mean()
     l_cur = _curvature_mse(pred, target, topo, eps)
-    return LossTerms(l_pos + alpha * l_cur, l_pos, l_cur)
+    l_nrm = _normal_term(pred, target, topo.faces, eps, delta)
+    total = l_pos + alpha * l_cur
+    if beta > 0:
+        total = total + beta * l_nrm
+    return LossTerms(total, l_pos, l_cur, l_nrm)
