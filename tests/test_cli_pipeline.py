@@ -19,6 +19,18 @@ runner = CliRunner()
 
 
 
+def test_dataset_synth_kinds(tmp_path):
+    res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "s"), "--seed", "2", "--kinds", "lowpoly"])
+    assert res.exit_code == 0, res.output
+    manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
+    assert manifest["kinds"] == ["lowpoly"] and manifest["shapes"][0]["file"] == "00000_lowpoly.ply"
+    V, F = load_mesh(tmp_path / "s" / "00000_lowpoly.ply")
+    assert len(V) - len(F) // 2 == 2 and len(V) < 2500
+    res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "t"), "--kinds", "cad,teapot"])
+    assert res.exit_code == 2 and "teapot" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "t").exists()
+
+
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli")

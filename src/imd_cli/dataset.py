@@ -70,12 +70,15 @@ def synth_command(
     n: int = typer.Argument(..., help="Number of shapes."),
     out: Path = typer.Argument(..., help="Folder for the generated meshes (binary PLY)."),
     seed: int = typer.Option(0, "--seed"),
+    kinds: str = typer.Option("cad,blob", "--kinds", help="Comma-separated kinds to cycle through: cad, blob, "
+                              "limbed (body with thin limbs), lowpoly (CAD part, 300-1500 vertices)."),
 ) -> None:
-    """Generate N procedural CAD-like parts and smooth blobs (closed genus 0), deterministically."""
+    """Generate N procedural shapes (closed genus 0), deterministically: CAD-like parts and smooth blobs by
+    default."""
     with user_errors():
         from imdnet.shapes import synth_dataset
 
         if n < 1:
             raise ValueError(f"N must be >= 1, got {n}")
-        paths = synth_dataset(n, out, seed=seed)
+        paths = synth_dataset(n, out, seed=seed, kinds=tuple(k for k in kinds.split(",") if k))
     typer.echo(f"{len(paths)} shapes in {out}")

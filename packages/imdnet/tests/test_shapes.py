@@ -10,7 +10,10 @@ import trimesh
 
 import sphparam
 from imdnet.shapes import (
+    DEFAULT_KINDS,
     FANDISK_PLANES,
+    KINDS,
+    LOWPOLY_VERTEX_RANGE,
     MIN_ANGLE,
     blob_shape,
     cad_shape,
@@ -18,11 +21,13 @@ from imdnet.shapes import (
     fandisk_like,
     feature_edges,
     isotropic_remesh,
+    limbed_shape,
     ply_bytes,
     synth_dataset,
     triangle_angles,
 )
 from imdnet.shapes.csg import _finish
+from imdnet.shapes.dataset import _generate
 
 
 def _independent_topology(V, F):
@@ -61,10 +66,11 @@ def shapes():
         "blob": blob_shape(0, level=3),
         "fandisk": fandisk_like(2500),
         "example": example_part(1500),
+        "limbed": limbed_shape(0, n_vertices=2500),
     }
 
 
-@pytest.mark.parametrize("name", ["cad0", "cad1", "blob", "fandisk", "example"])
+@pytest.mark.parametrize("name", ["cad0", "cad1", "blob", "fandisk", "example", "limbed"])
 def test_closed_genus0_outward(shapes, name):
     V, F = shapes[name]
     assert V.dtype == np.float64 and F.dtype == np.int64
@@ -76,7 +82,7 @@ def test_closed_genus0_outward(shapes, name):
 def test_triangle_quality(shapes):
     # measured at these sizes (per-face smallest angle): minimum 20.3-28.5 deg, 1st percentile 24.7-39.5 deg,
     # median 51.6-54.1 deg; blob minimum 35.4 deg
-    for name in ("cad0", "cad1", "fandisk", "example"):
+    for name in ("cad0", "cad1", "fandisk", "example", "limbed"):
         A = triangle_angles(*shapes[name]).min(axis=1)
         assert A.min() >= MIN_ANGLE, name
         assert np.percentile(A, 1) >= 22.0, name
@@ -97,6 +103,42 @@ def test_deterministic_and_seed_dependent(shapes):
     B, G = blob_shape(0, level=3)
     assert np.array_equal(B, shapes["blob"][0]) and np.array_equal(G, shapes["blob"][1])
     assert not np.allclose(blob_shape(1, level=3)[0], B)
+
+
+def test_limbed_shapes_have_thin_parts_and_are_deterministic(shapes):
+    """Limbs stick out of the body: the volume is a small fraction of the convex hull's (a blob or a CAD box
+    fills it: 0.87-1.0 measured), and many vertices lie on thin parts (an opposite-facing surface within a few
+    edge lengths)."""
+    V, F = shapes["limbed"]
+    m = trimesh.Trimesh(V, F, process=False)
+    assert m.volume / m.convex_hull.volume < 0.6
+    for other in ("blob", "cad0"):
+        o = trimesh.Trimesh(*shapes[other], process=False)
+        assert o.volume / o.convex_hull.volume > 0.8
+    # thin parts: vertices with an opposite-facing surface point (normals < -0.5 apart) within 6 edge lengths
+    from scipy.spatial import cKDTree
+
+    def thin_fraction(mesh):
+        edge = float(np.mean(mesh.edges_unique_length))
+        N = np.asarray(mesh.vertex_normals)
+        near = cKDTree(mesh.vertices).query_ball_point(mesh.vertices, 6 * edge)
+        return np.mean([bool(np.any(N[j] @ N[i] < -0.5)) for i, j in enumerate(near)])
+
+    assert thin_fraction(m) > 0.15
+    assert thin_fraction(trimesh.Trimesh(*shapes["blob"], process=False)) == 0.0
+    W, G = limbed_shape(0, n_vertices=2500)
+    assert np.array_equal(W, V) and np.array_equal(G, F)
+    assert not np.array_equal(limbed_shape(1, n_vertices=2500)[0][:10], V[:10])
+
+
+def test_synth_kinds_default_and_lowpoly_density(tmp_path):
+    assert DEFAULT_KINDS == ("cad", "blob") and set(DEFAULT_KINDS) < set(KINDS)
+    V, F = _generate("lowpoly", 4)
+    lo, hi = LOWPOLY_VERTEX_RANGE
+    assert 0.5 * lo < len(V) < 1.5 * hi
+    sphparam.check_mesh(V, F)
+    paths = synth_dataset(2, tmp_path, seed=1, generate=lambda k, s: blob_shape(s, level=1))
+    assert [p.name for p in paths] == ["00000_cad.ply", "00001_blob.ply"]  # the default cycle is unchanged
 
 
 def test_handles_and_fragments_are_rejected():
@@ -197,6 +239,9 @@ def test_ply_bytes_roundtrip(tmp_path):
         (lambda: cad_shape(0, target_edge=5.0), "target_edge"),
         (lambda: cad_shape(0, n_vertices=10), "n_vertices"),
         (lambda: cad_shape(0, max_tries=0), "max_tries"),
+        (lambda: limbed_shape(-2), "seed"),
+        (lambda: limbed_shape(0, max_tries=0), "max_tries"),
+        (lambda: limbed_shape(0, n_vertices=50), "n_vertices"),
         (lambda: blob_shape(0, level=9), "level"),
         (lambda: blob_shape(0, amplitude=-1), "amplitude"),
         (lambda: blob_shape(0, degree=0), "degree"),

@@ -1,4 +1,4 @@
-"""Procedural training shapes: CSG parts, blobs, the fandisk-like part and the demo example.
+"""Procedural training shapes: CSG parts, blobs, limbed creatures, the fandisk-like part and the demo example.
 
 Every generator returns ``(V, F)``: float64 vertex positions scaled to bounding-box diagonal 1 and int64
 counter-clockwise triangles forming a single closed, manifold, outward-oriented genus-0 surface.
@@ -8,13 +8,17 @@ Outputs are deterministic by seed.
 from .blobs import blob_shape
 from .catalog import FANDISK_PLANES, example_part, fandisk_like
 from .csg import MIN_ANGLE, VERTEX_RANGE, cad_shape
-from .dataset import KINDS, ply_bytes, shape_seed, synth_dataset
+from .dataset import DEFAULT_KINDS, KINDS, LOWPOLY_VERTEX_RANGE, ply_bytes, shape_seed, synth_dataset
+from .limbed import LIMBED_VERTEX_RANGE, limbed_shape
 from .quality import triangle_angles
 from .remesh import feature_edges, isotropic_remesh
 
 __all__ = [
+    "DEFAULT_KINDS",
     "FANDISK_PLANES",
     "KINDS",
+    "LIMBED_VERTEX_RANGE",
+    "LOWPOLY_VERTEX_RANGE",
     "MIN_ANGLE",
     "VERTEX_RANGE",
     "blob_shape",
@@ -23,6 +27,7 @@ __all__ = [
     "fandisk_like",
     "feature_edges",
     "isotropic_remesh",
+    "limbed_shape",
     "ply_bytes",
     "shape_seed",
     "synth_dataset",

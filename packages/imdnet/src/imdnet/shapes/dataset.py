@@ -7,10 +7,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["synth_dataset", "shape_seed", "ply_bytes", "KINDS"]
+__all__ = ["synth_dataset", "shape_seed", "ply_bytes", "KINDS", "DEFAULT_KINDS", "LOWPOLY_VERTEX_RANGE"]
 
-#: Shape kinds :func:`synth_dataset` knows, and the generator each one calls.
-KINDS = ("cad", "blob")
+#: Shape kinds :func:`synth_dataset` knows: ``cad`` (:func:`cad_shape`), ``blob`` (:func:`blob_shape`), ``limbed``
+#: (:func:`limbed_shape`) and ``lowpoly`` (:func:`cad_shape` with 300–1500 vertices: large flat facets).
+KINDS = ("cad", "blob", "limbed", "lowpoly")
+
+#: The kinds :func:`synth_dataset` cycles through by default (those the default model was trained on).
+DEFAULT_KINDS = ("cad", "blob")
+
+#: Vertex-count range (log-uniform) of the ``lowpoly`` kind.
+LOWPOLY_VERTEX_RANGE = (300, 1500)
 
 
 def shape_seed(seed: int, index: int) -> int:
@@ -70,16 +77,24 @@ def _ply_counts(path: Path) -> tuple[int, int]:
 
 
 def _generate(kind: str, seed: int):
-    if kind == "cad":
+    if kind in ("cad", "lowpoly"):
         from .csg import cad_shape
 
-        return cad_shape(seed)
+        if kind == "cad":
+            return cad_shape(seed)
+        lo, hi = LOWPOLY_VERTEX_RANGE
+        u = np.random.default_rng([int(seed), 11]).uniform(np.log(lo), np.log(hi))
+        return cad_shape(seed, n_vertices=int(round(np.exp(u))))
+    if kind == "limbed":
+        from .limbed import limbed_shape
+
+        return limbed_shape(seed)
     from .blobs import blob_shape
 
     return blob_shape(seed)
 
 
-def synth_dataset(n: int, out_dir, seed: int = 0, kinds=KINDS, *, generate=None) -> list[Path]:
+def synth_dataset(n: int, out_dir, seed: int = 0, kinds=DEFAULT_KINDS, *, generate=None) -> list[Path]:
     """Write ``n`` procedural meshes to ``out_dir`` as binary PLY; skip those already there (resumable).
 
     Shape ``i`` has kind ``kinds[i % len(kinds)]``, generator seed :func:`shape_seed` ``(seed, i)`` and
@@ -96,7 +111,7 @@ def synth_dataset(n: int, out_dir, seed: int = 0, kinds=KINDS, *, generate=None)
     seed : int
         Dataset seed (>= 0); the same seed gives byte-identical files.
     kinds : sequence of str
-        Kinds to cycle through, each ``"cad"`` (:func:`cad_shape`) or ``"blob"`` (:func:`blob_shape`).
+        Kinds to cycle through, each one of :data:`KINDS` (default :data:`DEFAULT_KINDS`).
     generate : callable, optional
         ``generate(kind, seed) -> (V, F)`` replacing the default generators (tests use small meshes).
 
