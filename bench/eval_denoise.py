@@ -4,8 +4,11 @@ For every validation shape of the model (its `val_shapes`, else every shared mes
 noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), the noisy copy is denoised with
 `imdnet.denoise.run` and compared with the clean mesh:
   original connectivity: E_θ / E_D of the denoised user vertices vs the clean vertices;
-  icosphere: E_θ / E_D of the network output vs the clean mesh pushed through the same remesh operator
-  (the paper's protocol), against the noisy remeshing.
+  icosphere: E_θ of the network output vs the clean mesh pushed through the same remesh operator
+  (the paper's protocol), against the noisy remeshing's;
+  icosphere vs surface: E_θ of the network output's face normals vs the clean mesh's own face normals at the
+  corresponding points (`DenoiseResult.surface_normals_of`), against the noisy remeshing's; "aliasing" is the
+  clean remeshing's own error by this measure (how far the paper's reference is from the clean surface).
   no net: the original-connectivity output of the same pipeline with the identity instead of the network (the
   normals of the noisy remeshing itself): what resampling and the vertex update do without the network.
 Prints one row per (mesh, b) and the mean per b. Used for the MODEL_CARD.md table.
@@ -35,6 +38,15 @@ from sphparam.io import load_mesh
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 
 
+def surface_angle(X: np.ndarray, faces: np.ndarray, normals: np.ndarray) -> float:
+    """Mean angle (degrees) between the face normals of ``(X, faces)`` and unit ``normals`` (F, 3); a zero-area
+    face or a zero target normal counts 90° (as in `imdnet.metrics.angular_error`)."""
+    c = np.cross(X[faces[:, 1]] - X[faces[:, 0]], X[faces[:, 2]] - X[faces[:, 0]])
+    den = np.linalg.norm(c, axis=1) * np.linalg.norm(normals, axis=1)
+    cos = np.where(den > 0, (c * normals).sum(axis=1) / np.where(den > 0, den, 1.0), 0.0)
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default=str(DEFAULT_MODEL))
@@ -60,8 +72,8 @@ def main():
     print(f"model {args.model}: r={model.r}, widths={model.widths}, run at r={args.r or model.r}; {len(chosen)} "
           f"held-out shared meshes; transfer {args.transfer}, {refine} iterations")
     print("| mesh | vertices | b | E_θ noisy | E_θ denoised | E_θ no net | E_D noisy | E_D denoised | E_θ noisy (ico) "
-          "| E_θ denoised (ico) | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| E_θ denoised (ico) | ico vs surface: noisy | denoised | aliasing | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for e in chosen:
         V, F = load_mesh(SHARED / e["file"])
@@ -73,28 +85,34 @@ def main():
             res = run(noisy, F, model, r=args.r, transfer=args.transfer, refine=refine, parametrization=S)
             seconds = time.perf_counter() - t
             gt_ico = res.icosphere_of(V)
+            gt_n = res.surface_normals_of(V)
+            IF = res.icosphere_faces
             control = run(noisy, F, identity, transfer=args.transfer, refine=refine,
                           parametrization=S if S is not None else res.parametrization).vertices
             row = (e["name"], len(V), b, angular_error(noisy, V, F), angular_error(res.vertices, V, F),
                    distance_error(noisy, V), distance_error(res.vertices, V),
                    angular_error(res.remeshed, gt_ico, res.icosphere_faces),
                    angular_error(res.icosphere_vertices, gt_ico, res.icosphere_faces), seconds,
-                   angular_error(control, V, F))
+                   angular_error(control, V, F), surface_angle(res.remeshed, IF, gt_n),
+                   surface_angle(res.icosphere_vertices, IF, gt_n), surface_angle(gt_ico, IF, gt_n))
             rows.append(row)
             print(f"| {row[0]} | {row[1]} | {b:g} | {row[3]:.2f} | {row[4]:.2f} | {row[10]:.2f} | {row[5]:.2e} "
-                  f"| {row[6]:.2e} | {row[7]:.2f} | {row[8]:.2f} | {row[9]:.1f} |", flush=True)
+                  f"| {row[6]:.2e} | {row[7]:.2f} | {row[8]:.2f} | {row[11]:.2f} | {row[12]:.2f} | {row[13]:.2f} "
+                  f"| {row[9]:.1f} |", flush=True)
     print("\n| b | meshes | E_θ noisy → denoised (original) | no net (original) | E_θ noisy → denoised (icosphere) "
-          "| lowered in both, every mesh |")
-    print("|---|---|---|---|---|---|")
+          "| icosphere vs surface | lowered in the original connectivity and on the icosphere vs surface, every "
+          "mesh | lowered in the paper's icosphere protocol, every mesh |")
+    print("|---|---|---|---|---|---|---|---|")
     for b in sorted({r[2] for r in rows}):
         sel = [r for r in rows if r[2] == b]
-        m = np.mean(np.array([r[3:11] for r in sel], dtype=float), axis=0)
-        ok = all(r[4] < r[3] and r[8] < r[7] for r in sel)
-        worse = [(r[0], [c for c, up in (("original", r[4] >= r[3]), ("icosphere", r[8] >= r[7])) if up])
-                 for r in sel]
-        verdict = "yes" if ok else "no: " + ", ".join(f"{n} ({', '.join(cs)})" for n, cs in worse if cs)
+        m = np.mean(np.array([r[3:14] for r in sel], dtype=float), axis=0)
+        worse = [(r[0], [c for c, up in (("original", r[4] >= r[3]), ("icosphere vs surface", r[12] >= r[11]))
+                         if up]) for r in sel]
+        verdict = "yes" if not any(cs for _, cs in worse) else \
+            "no: " + ", ".join(f"{n} ({', '.join(cs)})" for n, cs in worse if cs)
+        paper = [r[0] for r in sel if r[8] >= r[7]]
         print(f"| {b:g} | {len(sel)} | {m[0]:.2f}° → {m[1]:.2f}° | {m[7]:.2f}° | {m[4]:.2f}° → {m[5]:.2f}° "
-              f"| {verdict} |")
+              f"| {m[8]:.2f}° → {m[9]:.2f}° | {verdict} | {'yes' if not paper else 'no: ' + ', '.join(paper)} |")
 
 
 if __name__ == "__main__":

@@ -110,3 +110,40 @@ def test_a_returned_parametrization_reproduces_the_run(noisy_blob):
     assert np.array_equal(run(noisy, F, net, parametrization=first.parametrization).vertices, first.vertices)
     assert np.array_equal(again.icosphere_vertices, first.icosphere_vertices)
     assert not np.allclose(again.vertices, first.vertices)
+
+
+def _containing_face_slow(S: np.ndarray, F: np.ndarray, d: np.ndarray) -> int:
+    """The face whose spherical triangle (cone from the origin) contains direction ``d``, by sign tests."""
+    for k, (a, b, c) in enumerate(S[F]):
+        if np.dot(np.cross(a, b), d) >= -1e-12 and np.dot(np.cross(b, c), d) >= -1e-12 \
+                and np.dot(np.cross(c, a), d) >= -1e-12 and np.dot(a + b + c, d) > 0:
+            return k
+    raise AssertionError("no face contains the direction")
+
+
+def test_surface_normals_are_the_clean_faces_at_corresponding_points(noisy_blob):
+    V, F, noisy = noisy_blob
+    res = run(noisy, F, IMDNet(r=3, widths=(2, 2)))
+    normals = res.surface_normals_of(V)
+    assert normals.shape == (len(res.icosphere_faces), 3)
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
+    # each one is the clean normal of the face the icosphere face's spherical centroid falls in (checked on a
+    # sample of faces against a brute-force search)
+    S, Fc = res.parametrization, res.validated_faces
+    C = icosphere.icosphere(3)[0][res.icosphere_faces].mean(axis=1)
+    assert np.array_equal(res.vertex_map, np.arange(len(V)))  # validation kept every vertex in place
+    n_clean = np.cross(V[Fc[:, 1]] - V[Fc[:, 0]], V[Fc[:, 2]] - V[Fc[:, 0]])
+    n_clean /= np.linalg.norm(n_clean, axis=1, keepdims=True)
+    for t in np.random.default_rng(0).choice(len(C), 40, replace=False):
+        k = _containing_face_slow(S, Fc, C[t])
+        assert np.allclose(normals[t], n_clean[k], atol=1e-12)
+    # for a smooth blob the resampled clean mesh is close to the clean surface (little aliasing), much closer
+    # than the noisy remeshing
+    def mean_angle(X):
+        c = np.cross(X[res.icosphere_faces[:, 1]] - X[res.icosphere_faces[:, 0]],
+                     X[res.icosphere_faces[:, 2]] - X[res.icosphere_faces[:, 0]])
+        c /= np.linalg.norm(c, axis=1, keepdims=True)
+        return np.degrees(np.arccos(np.clip((c * normals).sum(axis=1), -1, 1))).mean()
+
+    aliasing, noisy_err = mean_angle(res.icosphere_of(V)), mean_angle(res.icosphere_of(noisy))
+    assert aliasing < 0.5 * noisy_err, (aliasing, noisy_err)

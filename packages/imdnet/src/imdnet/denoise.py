@@ -70,6 +70,8 @@ class DenoiseResult:
         The transfer used (see :func:`run`).
     refine : int
         The vertex-update iterations used (``DEFAULT_REFINE[transfer]`` when none were given).
+    validated_faces : (m', 3) int64 array
+        The faces of the validated input (indexing ``parametrization``).
     """
 
     vertices: np.ndarray
@@ -87,6 +89,7 @@ class DenoiseResult:
     parametrization: np.ndarray | None = None
     transfer: str = "normals"
     refine: int = 0
+    validated_faces: np.ndarray | None = None
 
     def icosphere_of(self, V_other) -> np.ndarray:
         """Push other positions of the user's vertices (e.g. the clean ground truth) through the same remesh
@@ -96,6 +99,40 @@ class DenoiseResult:
         cleaned = np.zeros((int(self.vertex_map.max()) + 1, 3))
         cleaned[self.vertex_map[kept]] = V_other[kept]
         return self.remeshing.apply((cleaned - self.centre) / self.scale) * self.scale + self.centre
+
+    def surface_normals_of(self, V_other) -> np.ndarray:
+        """Unit face normals of the user's mesh with other vertex positions (e.g. the clean ground truth) at the
+        point corresponding to each icosphere face.
+
+        The correspondence is the run's spherical map: icosphere face ``t`` corresponds to the input face whose
+        spherical image contains the spherical centroid of ``t``'s three icosphere vertices, and gets that face's
+        normal under ``V_other``. Unlike :meth:`icosphere_of` (the paper's protocol) this compares with the
+        surface itself, not with its resampling, which aliases parts the icosphere samples coarsely (thin limbs
+        squeezed by the map): ``angle(normals of icosphere_of(V), surface_normals_of(V))`` is that aliasing.
+
+        Parameters
+        ----------
+        V_other : (n, 3) float array
+            Positions of the user's vertices.
+
+        Returns
+        -------
+        normals : (20·4^r, 3) float64 array
+            Unit normals (zero rows for zero-area faces), one per row of ``icosphere_faces``.
+        """
+        import icosphere
+        from sphparam._raycast import RadialLocator
+
+        V_other = np.asarray(V_other, dtype=np.float64)
+        kept = self.vertex_map >= 0
+        Vc = np.zeros((int(self.vertex_map.max()) + 1, 3))
+        Vc[self.vertex_map[kept]] = V_other[kept]
+        C = icosphere.icosphere(self.r)[0][self.icosphere_faces].mean(axis=1)  # (T, 3) spherical centroids
+        face, _ = RadialLocator(self.parametrization, self.validated_faces).locate(C)
+        Fc = self.validated_faces[face]
+        n = np.cross(Vc[Fc[:, 1]] - Vc[Fc[:, 0]], Vc[Fc[:, 2]] - Vc[Fc[:, 0]])
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        return np.where(length > 0, n / np.where(length > 0, length, 1.0), 0.0)
 
 
 def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations: int,
@@ -230,7 +267,8 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
                          notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale),
-                         parametrization=S, transfer=transfer, refine=int(refine))
+                         parametrization=S, transfer=transfer, refine=int(refine),
+                         validated_faces=np.asarray(Fc, dtype=np.int64))
 
 
 def denoise(V, F, model=None, **kwargs) -> np.ndarray:
