@@ -8,7 +8,9 @@ noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), 
   (the paper's protocol), against the noisy remeshing's;
   icosphere vs surface: E_θ of the network output's face normals vs the clean mesh's own face normals at the
   corresponding points (`DenoiseResult.surface_normals_of`), against the noisy remeshing's; "aliasing" is the
-  clean remeshing's own error by this measure (how far the paper's reference is from the clean surface).
+  clean remeshing's own error by this measure (how far the paper's reference is from the clean surface);
+  "clean in": E_θ of the network's output when the clean remeshing itself is fed in (what it changes on a clean
+  input), paper's protocol.
   no net: the original-connectivity output of the same pipeline with the identity instead of the network (the
   normals of the noisy remeshing itself): what resampling and the vertex update do without the network.
 Prints one row per (mesh, b) and the mean per b. Used for the MODEL_CARD.md table.
@@ -72,8 +74,8 @@ def main():
     print(f"model {args.model}: r={model.r}, widths={model.widths}, run at r={args.r or model.r}; {len(chosen)} "
           f"held-out shared meshes; transfer {args.transfer}, {refine} iterations")
     print("| mesh | vertices | b | E_θ noisy | E_θ denoised | E_θ no net | E_D noisy | E_D denoised | E_θ noisy (ico) "
-          "| E_θ denoised (ico) | ico vs surface: noisy | denoised | aliasing | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| E_θ denoised (ico) | ico vs surface: noisy | denoised | aliasing | ico, clean in | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for e in chosen:
         V, F = load_mesh(SHARED / e["file"])
@@ -87,6 +89,7 @@ def main():
             gt_ico = res.icosphere_of(V)
             gt_n = res.surface_normals_of(V)
             IF = res.icosphere_faces
+            clean_in = run(V, F, model, r=args.r, refine=0, parametrization=res.parametrization)
             control = run(noisy, F, identity, transfer=args.transfer, refine=refine,
                           parametrization=S if S is not None else res.parametrization).vertices
             row = (e["name"], len(V), b, angular_error(noisy, V, F), angular_error(res.vertices, V, F),
@@ -94,11 +97,12 @@ def main():
                    angular_error(res.remeshed, gt_ico, res.icosphere_faces),
                    angular_error(res.icosphere_vertices, gt_ico, res.icosphere_faces), seconds,
                    angular_error(control, V, F), surface_angle(res.remeshed, IF, gt_n),
-                   surface_angle(res.icosphere_vertices, IF, gt_n), surface_angle(gt_ico, IF, gt_n))
+                   surface_angle(res.icosphere_vertices, IF, gt_n), surface_angle(gt_ico, IF, gt_n),
+                   angular_error(clean_in.icosphere_vertices, clean_in.remeshed, IF))
             rows.append(row)
             print(f"| {row[0]} | {row[1]} | {b:g} | {row[3]:.2f} | {row[4]:.2f} | {row[10]:.2f} | {row[5]:.2e} "
                   f"| {row[6]:.2e} | {row[7]:.2f} | {row[8]:.2f} | {row[11]:.2f} | {row[12]:.2f} | {row[13]:.2f} "
-                  f"| {row[9]:.1f} |", flush=True)
+                  f"| {row[14]:.2f} | {row[9]:.1f} |", flush=True)
     print("\n| b | meshes | E_θ noisy → denoised (original) | no net (original) | E_θ noisy → denoised (icosphere) "
           "| icosphere vs surface | lowered in the original connectivity and on the icosphere vs surface, every "
           "mesh | lowered in the paper's icosphere protocol, every mesh |")
