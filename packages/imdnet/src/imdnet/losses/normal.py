@@ -11,7 +11,7 @@ For unit face normals :math:`\tilde n_f` (prediction) and :math:`n_f` (target) a
 is, for :math:`\delta \to 0`, the mean angle in radians up to :math:`O(\theta^3)`, i.e. the metric
 :math:`E_\Theta` itself (Eq. 3) rather than a squared error that would ignore small angles. The guard
 :math:`\delta` keeps the gradient finite where the normals agree (there the term is quadratic,
-:math:`\|\tilde n - n\|^2 / 2\delta`). The normals are :func:`~imdnet.losses.curvature`'s guarded unit normals,
+:math:`\|\tilde n - n\|^2 / 2\delta`). The normals are the guarded unit normals of :mod:`imdnet.losses.curvature`,
 so zero-area faces give finite values and gradients.
 """
 
