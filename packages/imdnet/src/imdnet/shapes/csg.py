@@ -158,28 +158,39 @@ def cad_shape(seed: int, *, target_edge: float | None = None, n_vertices: int | 
     >>> len(V) - len(F) // 2  # Euler characteristic of a closed triangle mesh: V - E + F = V - F/2
     2
     """
+    return _search(seed, target_edge, n_vertices, max_tries, VERTEX_RANGE, _draw_part, _build_ops, 0.2, (), "part")
+
+
+def _search(seed, target_edge, n_vertices, max_tries, vertex_range, draw, build, coarse_seg, salt, what):
+    """The first sub-seed whose drawn solid is a valid remeshed genus-0 shape (shared by the generators).
+
+    Sub-seed ``sub`` draws with ``np.random.default_rng([seed, sub, *salt])``: the vertex count (log-uniform in
+    ``vertex_range`` unless given), then ``spec = draw(rng)``; ``build(spec, seg_len)`` makes the manifold3d solid,
+    first coarse (``coarse_seg``) to reject handles and fragments cheaply and to measure the area, then at the
+    remeshing edge length for :func:`_finish`.
+    """
     if int(seed) != seed or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed}")
     if int(max_tries) != max_tries or max_tries < 1:
         raise ValueError(f"max_tries must be an integer >= 1, got {max_tries}")
     _check_density(target_edge, n_vertices)
     for sub in range(int(max_tries)):
-        rng = np.random.default_rng([int(seed), sub])
+        rng = np.random.default_rng([int(seed), sub, *salt])
         nv = n_vertices
         if nv is None and target_edge is None:
-            lo, hi = VERTEX_RANGE
+            lo, hi = vertex_range
             nv = int(round(math.exp(rng.uniform(math.log(lo), math.log(hi)))))
-        ops = _draw_part(rng)
-        coarse = _build_ops(ops, 0.2)
+        spec = draw(rng)
+        coarse = build(spec, coarse_seg)
         if coarse.genus() != 0 or len(coarse.decompose()) != 1:
             continue
         diag = float(np.linalg.norm(np.subtract(*[np.asarray(b) for b in _bbox(coarse)])))
         area = coarse.surface_area() / diag**2
         L = float(target_edge) if target_edge is not None else _edge_for(area, nv)
-        out = _finish(_build_ops(ops, L * diag), L, None)
+        out = _finish(build(spec, L * diag), L, None)
         if out is not None:
             return out
-    raise RuntimeError(f"no valid genus-0 part for seed {seed} in {max_tries} tries")
+    raise RuntimeError(f"no valid genus-0 {what} for seed {seed} in {max_tries} tries")
 
 
 def _bbox(part):

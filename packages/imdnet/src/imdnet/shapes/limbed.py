@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from ._primitives import _edge_for, _segments
-from .csg import _bbox, _check_density, _finish
+from ._primitives import _segments
+from .csg import _search
 
 __all__ = ["limbed_shape", "LIMBED_VERTEX_RANGE"]
 
@@ -125,25 +125,5 @@ def limbed_shape(seed: int, *, target_edge: float | None = None, n_vertices: int
     >>> len(V) - len(F) // 2  # Euler characteristic 2: genus 0
     2
     """
-    if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed}")
-    if int(max_tries) != max_tries or max_tries < 1:
-        raise ValueError(f"max_tries must be an integer >= 1, got {max_tries}")
-    _check_density(target_edge, n_vertices)
-    for sub in range(int(max_tries)):
-        rng = np.random.default_rng([int(seed), sub, 7])
-        nv = n_vertices
-        if nv is None and target_edge is None:
-            lo, hi = LIMBED_VERTEX_RANGE
-            nv = int(round(math.exp(rng.uniform(math.log(lo), math.log(hi)))))
-        items = _draw(rng)
-        coarse = _build(items, 0.1)
-        if coarse.genus() != 0 or len(coarse.decompose()) != 1:
-            continue
-        diag = float(np.linalg.norm(np.subtract(*[np.asarray(b) for b in _bbox(coarse)])))
-        area = coarse.surface_area() / diag**2
-        L = float(target_edge) if target_edge is not None else _edge_for(area, nv)
-        out = _finish(_build(items, L * diag), L, None)
-        if out is not None:
-            return out
-    raise RuntimeError(f"no valid genus-0 limbed shape for seed {seed} in {max_tries} tries")
+    return _search(seed, target_edge, n_vertices, max_tries, LIMBED_VERTEX_RANGE, _draw, _build, 0.1, (7,),
+                   "limbed shape")
