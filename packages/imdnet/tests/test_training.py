@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
+import icosphere
 from imdnet.checkpoint import ModelFileError, load_model, save_model
 from imdnet.models import IMDNet
 from imdnet.training import TrainConfig, train
@@ -57,8 +58,6 @@ def test_normal_weight_enters_the_training_and_validation_loss(tiny_dataset, tmp
     assert state["config"]["normal_weight"] == 0.01 and losses[-1] < losses[0], losses
     model, _ = load_model(tmp_path / "run" / "last")
     ds = DenoisingSamples(sorted(Path(tiny_dataset).glob("*.npz"))[:2], 2, (0.5,), 1, 0, False, fixed=True)
-    import icosphere
-
     faces = torch.as_tensor(icosphere.icosphere(2)[1].copy())
     noisy, clean = torch.stack([ds[i][0] for i in range(len(ds))]), torch.stack([ds[i][1] for i in range(len(ds))])
     with torch.no_grad():
