@@ -53,8 +53,8 @@ def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: f
     terms : LossTerms
         Named tuple ``(total, position, curvature, normal)`` of ``()`` tensors with
         ``total == position + alpha * curvature + beta * normal`` (exactly ``position + alpha * curvature``
-        when ``beta == 0``; ``normal`` is computed and reported either way); the parts keep their graph
-        (detach them for logging).
+        when ``beta == 0``; ``normal`` is computed and reported either way, without a graph when
+        ``beta == 0``); the other parts keep their graph (detach them for logging).
 
     Raises
     ------
@@ -89,8 +89,11 @@ def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: f
     topo = _topology_for(pred, faces)
     l_pos = (pred - target).square().mean()
     l_cur = _curvature_mse(pred, target, topo, eps)
-    l_nrm = _normal_term(pred, target, topo.faces, eps, delta)
     total = l_pos + alpha * l_cur
     if beta > 0:
+        l_nrm = _normal_term(pred, target, topo.faces, eps, delta)
         total = total + beta * l_nrm
+    else:  # reported only: no autograd graph on the paper's loss (every training step)
+        with torch.no_grad():
+            l_nrm = _normal_term(pred, target, topo.faces, eps, delta)
     return LossTerms(total, l_pos, l_cur, l_nrm)
