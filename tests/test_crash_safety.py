@@ -65,15 +65,18 @@ def test_training_resumes_after_sigkill(tmp_path):
     subprocess.run([*IMD, "dataset", "build", str(src), "-o", str(data), "-r", "2"], check=True, capture_output=True)
     args = ["-r", "2", "--widths", "4,6", "--epochs", "4", "--batch-size", "2", "--samples-per-shape", "2"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    t = time.perf_counter()
     subprocess.run([*IMD, "train", str(data), "-o", str(tmp_path / "ref"), *args], check=True, capture_output=True,
                    env=env)
+    # kill times relative to an uninterrupted run: with fixed 3-8 s a fast machine finished before the kill
+    whole = time.perf_counter() - t
     run = tmp_path / "run"
     rng = np.random.default_rng(1)
     killed = 0
     for _ in range(3):
         resume = ["--resume"] if (run / "last" / "state.json").exists() else []
         killed += _run_and_kill([*IMD, "train", str(data), "-o", str(run), *args, *resume],
-                                float(rng.uniform(3.0, 8.0)))
+                                float(rng.uniform(0.4, 0.9)) * whole)
     assert killed >= 1
     resume = ["--resume"] if (run / "last" / "state.json").exists() else []
     subprocess.run([*IMD, "train", str(data), "-o", str(run), *args, *resume], check=True, capture_output=True,
