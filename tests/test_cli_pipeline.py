@@ -92,6 +92,21 @@ def test_train_with_explicit_validation_shapes(pipeline, tmp_path):
     assert res.exit_code == 0 and json.loads((tmp_path / "run" / "last" / "state.json").read_text())["epoch"] == 1
 
 
+def test_train_init_warns_in_one_line_when_its_held_out_shapes_would_train(pipeline, tmp_path):
+    from imdnet.checkpoint import save_model
+    from imdnet.models import IMDNet
+
+    save_model(tmp_path / "m.safetensors", IMDNet(r=2, widths=(4, 6)), {"val_shapes": ["b0", "b1", "b2"]})
+    args = ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2", "--widths", "4,6",
+            "--batch-size", "2", "--samples-per-shape", "1", "--epochs", "1", "--init", str(tmp_path / "m.safetensors")]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    lines = [x for x in res.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("warning: --init") and "--val-shapes" in lines[0], res.stderr
+    res = runner.invoke(app, [*args[:3], str(tmp_path / "run2"), *args[4:], "--val-shapes", "b0"])
+    assert res.exit_code == 0 and "warning" not in res.stderr, res.stderr
+
+
 def test_train_laplacian_features_with_relative_loss(pipeline, tmp_path):
     from imdnet.checkpoint import load_model
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import typer
@@ -94,7 +95,9 @@ def train_command(
                 console.print(f"  epoch {ev['epoch']} step {ev['step']}/{ev['steps']} loss {ev['loss']:.4g} "
                               f"({ev['samples_per_s']:.2f} samples/s)", highlight=False)
 
-        state = train(cfg, resume=resume, progress=progress)
+        with warnings.catch_warnings():  # a library warning becomes one line on stderr, no source excerpt
+            warnings.showwarning = lambda message, *_a, **_k: typer.echo(f"warning: {message}", err=True)
+            state = train(cfg, resume=resume, progress=progress)
     console.print(f"done: {state['epoch'] + 1} epochs, best val loss {state['best_val']:.4g}, "
                   f"{state['seconds']:.0f} s of training; model: {out / 'best.safetensors'}")
 

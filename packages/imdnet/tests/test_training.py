@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -91,6 +92,18 @@ def test_init_starts_from_another_models_weights_at_another_level(tiny_dataset, 
     save_model(tmp_path / "other.safetensors", IMDNet(r=3, widths=(4, 8)))
     with pytest.raises(ModelFileError, match="widths"):
         train(_cfg(tiny_dataset, tmp_path / "run2", epochs=1, init=str(tmp_path / "other.safetensors")))
+
+
+def test_init_warns_when_its_validation_shapes_would_train(tiny_dataset, tmp_path):
+    names = sorted(f.stem for f in Path(tiny_dataset).glob("*.npz"))
+    save_model(tmp_path / "source.safetensors", IMDNet(r=2, widths=(4, 6)), {"val_shapes": names})
+    with pytest.warns(UserWarning, match=r"validation shapes are training shapes of this run .*--val-shapes"):
+        state = train(_cfg(tiny_dataset, tmp_path / "run", epochs=1, init=str(tmp_path / "source.safetensors")))
+    assert state["train_shapes"] and set(state["train_shapes"]) <= set(names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an explicit held-out set: no warning
+        train(_cfg(tiny_dataset, tmp_path / "run2", epochs=1, init=str(tmp_path / "source.safetensors"),
+                   val_shapes=names[:1]))
 
 
 def test_ddp_two_cpu_processes(tiny_dataset, tmp_path):

@@ -6,6 +6,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -172,18 +173,20 @@ def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
     return torch.stack(per).mean()
 
 
-def _init_from(model: IMDNet, cfg: TrainConfig) -> None:
+def _init_from(model: IMDNet, cfg: TrainConfig) -> list:
     """Start from another model's weights: same architecture and widths, any level (the weights do not
-    depend on r). A resumed run then overwrites them with its checkpoint."""
+    depend on r). A resumed run then overwrites them with its checkpoint. Returns that model's validation shapes
+    (its ``val_shapes`` metadata; empty when it has none)."""
     from imdnet.checkpoint import ModelFileError, load_model
 
-    other, _ = load_model(cfg.init)
+    other, info = load_model(cfg.init)
     if other.arch != model.arch or tuple(other.widths) != tuple(model.widths) or \
             other.in_channels != model.in_channels or other.features != model.features:
         raise ModelFileError(f"--init {cfg.init}: its model is arch={other.arch}, widths={tuple(other.widths)}, "
                              f"features={other.features}; this run needs arch={model.arch}, "
                              f"widths={tuple(model.widths)}, features={model.features}")
     model.load_state_dict(other.state_dict())
+    return list(info.get("val_shapes", []))
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
@@ -228,7 +231,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     torch.manual_seed(cfg.seed)
     model = cfg.model().to(device)
     if cfg.init:
-        _init_from(model, cfg)
+        held_out = sorted(set(_init_from(model, cfg)) & set(train_names))
+        if held_out and not cfg.val_shapes:
+            warnings.warn(f"--init {cfg.init}: {len(held_out)} of its validation shapes are training shapes of "
+                          f"this run ({', '.join(held_out[:5])}{', ...' if len(held_out) > 5 else ''}): pass "
+                          f"--val-shapes to keep them held out", stacklevel=2)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda"
