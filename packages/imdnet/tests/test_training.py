@@ -71,6 +71,34 @@ def test_normal_weight_enters_the_training_and_validation_loss(tiny_dataset, tmp
     assert not (tmp_path / "bad").exists()
 
 
+def test_relative_loss_weighting_is_each_samples_loss_over_its_inputs():
+    from imdnet.losses import edge_topology, total_loss
+    from imdnet.training import _weighted_loss
+
+    V, F = icosphere.icosphere(2)
+    faces = torch.as_tensor(F.copy())
+    topo = edge_topology(faces)
+    g = torch.Generator().manual_seed(0)
+    clean = torch.as_tensor(V.copy(), dtype=torch.float64).expand(3, -1, -1) * torch.tensor([1.0, 0.8, 1.2]).view(3, 1, 1)
+    noisy = clean + torch.tensor([1e-3, 1e-2, 1e-1]).view(3, 1, 1) * torch.randn(clean.shape, generator=g,
+                                                                                    dtype=torch.float64)
+    pred = clean + 0.5 * (noisy - clean) + 1e-3 * torch.randn(clean.shape, generator=g, dtype=torch.float64)
+    relative = TrainConfig(data="", out="", loss_weighting="relative")
+    want = sum(float(total_loss(p, c, faces).total / total_loss(x, c, faces).total)
+               for p, x, c in zip(pred, noisy, clean)) / 3
+    assert float(_weighted_loss(pred, noisy, clean, topo, relative)) == pytest.approx(want, rel=1e-12)
+    # the identity scores exactly 1 whatever the noise magnitudes (a 1e-3 sample weighs as much as a 1e-1 one)
+    assert float(_weighted_loss(noisy, noisy, clean, topo, relative)) == pytest.approx(1.0, rel=1e-12)
+    paper = TrainConfig(data="", out="")
+    assert float(_weighted_loss(pred, noisy, clean, topo, paper)) == pytest.approx(
+        float(total_loss(pred, clean, faces).total), rel=1e-12)
+    # the noisy input is the reference only: no gradient flows through it
+    x = noisy.clone().requires_grad_(True)
+    p = pred.clone().requires_grad_(True)
+    _weighted_loss(p, x, clean, topo, relative).backward()
+    assert x.grad is None and p.grad is not None and torch.isfinite(p.grad).all()
+
+
 def test_resume_with_other_settings_is_refused(tiny_dataset, tmp_path):
     train(_cfg(tiny_dataset, tmp_path / "run", epochs=1))
     with pytest.raises(ValueError, match="widths"):

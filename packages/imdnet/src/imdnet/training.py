@@ -167,7 +167,8 @@ def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
     per = []
     for p, x, c in zip(pred, noisy, clean):
         with torch.no_grad():
-            ref = total_loss(x.float(), c, topo, cfg.alpha, beta=cfg.normal_weight).total.clamp_min(
+            x = x.to(torch.promote_types(x.dtype, torch.float32))  # at least float32 (AMP), float64 kept
+            ref = total_loss(x, c, topo, cfg.alpha, beta=cfg.normal_weight).total.clamp_min(
                 torch.finfo(torch.float32).tiny)
         per.append(total_loss(p, c, topo, cfg.alpha, beta=cfg.normal_weight).total / ref)
     return torch.stack(per).mean()
