@@ -35,7 +35,8 @@ def train_command(
     normal_weight: float = typer.Option(0.0, "--normal-weight", help="Weight β of an extra face-normal loss "
                                         "(≈ mean normal angle in radians; 0: the paper's loss)."),
     loss_weighting: str = typer.Option("none", "--loss-weighting",
-                                       help="none (paper) | relative (each sample's loss / its noisy input's)."),
+                                       help="none (paper) | relative (each sample's loss / its noisy input's) | "
+                                            "sqrt (/ the square root of it)."),
     noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Noise levels b (σ = b · mean edge length)."),
     samples_per_shape: int = typer.Option(4, "--samples-per-shape"),
     seed: int = typer.Option(0, "--seed"),

@@ -79,7 +79,8 @@ def test_relative_loss_weighting_is_each_samples_loss_over_its_inputs():
     faces = torch.as_tensor(F.copy())
     topo = edge_topology(faces)
     g = torch.Generator().manual_seed(0)
-    clean = torch.as_tensor(V.copy(), dtype=torch.float64).expand(3, -1, -1) * torch.tensor([1.0, 0.8, 1.2]).view(3, 1, 1)
+    scale = torch.tensor([1.0, 0.8, 1.2], dtype=torch.float64).view(3, 1, 1)
+    clean = torch.as_tensor(V.copy(), dtype=torch.float64).expand(3, -1, -1) * scale
     noisy = clean + torch.tensor([1e-3, 1e-2, 1e-1]).view(3, 1, 1) * torch.randn(clean.shape, generator=g,
                                                                                     dtype=torch.float64)
     pred = clean + 0.5 * (noisy - clean) + 1e-3 * torch.randn(clean.shape, generator=g, dtype=torch.float64)
@@ -89,6 +90,10 @@ def test_relative_loss_weighting_is_each_samples_loss_over_its_inputs():
     assert float(_weighted_loss(pred, noisy, clean, topo, relative)) == pytest.approx(want, rel=1e-12)
     # the identity scores exactly 1 whatever the noise magnitudes (a 1e-3 sample weighs as much as a 1e-1 one)
     assert float(_weighted_loss(noisy, noisy, clean, topo, relative)) == pytest.approx(1.0, rel=1e-12)
+    sqrt = TrainConfig(data="", out="", loss_weighting="sqrt")
+    want = sum(float(total_loss(p, c, faces).total / total_loss(x, c, faces).total.sqrt())
+               for p, x, c in zip(pred, noisy, clean)) / 3
+    assert float(_weighted_loss(pred, noisy, clean, topo, sqrt)) == pytest.approx(want, rel=1e-12)
     paper = TrainConfig(data="", out="")
     assert float(_weighted_loss(pred, noisy, clean, topo, paper)) == pytest.approx(
         float(total_loss(pred, clean, faces).total), rel=1e-12)

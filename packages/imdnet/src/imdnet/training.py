@@ -57,7 +57,8 @@ class TrainConfig:
     loss_scale: float = 1e4
     # "none": the batch mean of L_tot (paper); "relative": each sample's L_tot divided by that of its noisy input
     # (the identity), so low-noise samples weigh as much as high-noise ones and an output worse than the input
-    # costs more than 1. Validation losses are never weighted.
+    # costs more than 1; "sqrt": divided by the square root of it, between the two (with σ ∝ b, a b = 0.1 sample
+    # weighs 5× a b = 0.5 one instead of 25×). Validation losses are never weighted.
     loss_weighting: str = "none"
     shapes: list = field(default_factory=list)  # empty: every shape of the dataset
     # empty: the hash split of the shape names (`split_shapes` with val_fraction and seed); else exactly these
@@ -155,7 +156,7 @@ def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: fl
 
 
 #: accepted values of ``TrainConfig.loss_weighting``
-LOSS_WEIGHTINGS = ("none", "relative")
+LOSS_WEIGHTINGS = ("none", "relative", "sqrt")
 
 
 def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
@@ -170,7 +171,8 @@ def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
             x = x.to(torch.promote_types(x.dtype, torch.float32))  # at least float32 (AMP), float64 kept
             ref = total_loss(x, c, topo, cfg.alpha, beta=cfg.normal_weight).total.clamp_min(
                 torch.finfo(torch.float32).tiny)
-        per.append(total_loss(p, c, topo, cfg.alpha, beta=cfg.normal_weight).total / ref)
+        per.append(total_loss(p, c, topo, cfg.alpha, beta=cfg.normal_weight).total /
+                   (ref if cfg.loss_weighting == "relative" else ref.sqrt()))
     return torch.stack(per).mean()
 
 
