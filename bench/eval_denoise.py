@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from _noisy import noisy_map
 
+from imdnet.baselines._mesh import per_face_normals
 from imdnet.checkpoint import load_model
 from imdnet.denoise import DEFAULT_MODEL, DEFAULT_REFINE, run
 from imdnet.metrics import angular_error, distance_error
@@ -40,13 +41,16 @@ from sphparam.io import load_mesh
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 
 
+def angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per-row angle in degrees between unit (or zero) vectors; a zero row counts 90°, as in
+    `imdnet.metrics.angular_error`."""
+    return np.degrees(np.arccos(np.clip((a * b).sum(axis=1), -1.0, 1.0)))
+
+
 def surface_angle(X: np.ndarray, faces: np.ndarray, normals: np.ndarray) -> float:
     """Mean angle (degrees) between the face normals of ``(X, faces)`` and unit ``normals`` (F, 3); a zero-area
-    face or a zero target normal counts 90° (as in `imdnet.metrics.angular_error`)."""
-    c = np.cross(X[faces[:, 1]] - X[faces[:, 0]], X[faces[:, 2]] - X[faces[:, 0]])
-    den = np.linalg.norm(c, axis=1) * np.linalg.norm(normals, axis=1)
-    cos = np.where(den > 0, (c * normals).sum(axis=1) / np.where(den > 0, den, 1.0), 0.0)
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean())
+    face or a zero target normal counts 90°."""
+    return float(angles(per_face_normals(X, faces), normals).mean())
 
 
 def main():

@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 from _noisy import noisy_map
-from eval_denoise import SHARED
+from eval_denoise import SHARED, angles
 
+from imdnet.baselines._mesh import face_adjacency, per_face_normals
 from imdnet.checkpoint import load_model
 from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error
@@ -30,30 +31,11 @@ from sphparam import validate_mesh
 from sphparam.io import load_mesh
 
 
-def unit_normals(X: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(T, 3) unit face normals (zero rows for zero-area faces)."""
-    c = np.cross(X[faces[:, 1]] - X[faces[:, 0]], X[faces[:, 2]] - X[faces[:, 0]])
-    length = np.linalg.norm(c, axis=1, keepdims=True)
-    return np.where(length > 0, c / np.where(length > 0, length, 1.0), 0.0)
-
-
-def angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per-row angle in degrees between unit vectors (a zero row counts 90°, as in `angular_error`)."""
-    return np.degrees(np.arccos(np.clip((a * b).sum(axis=1), -1.0, 1.0)))
-
-
 def crease(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(T,) the largest angle (degrees) between each face's normal and those of its edge neighbours."""
-    T = len(faces)
-    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    owner = np.tile(np.arange(T), 3)
-    _, inverse = np.unique(edges, axis=0, return_inverse=True)
-    order = np.argsort(inverse.ravel(), kind="stable")  # closed manifold: every edge twice, consecutive
-    f0, f1 = owner[order[0::2]], owner[order[1::2]]
-    d = angles(normals[f0], normals[f1])
-    out = np.zeros(T)
-    np.maximum.at(out, f0, d)
-    np.maximum.at(out, f1, d)
+    A = face_adjacency(faces, int(faces.max()) + 1, "edge").tocoo()
+    out = np.zeros(len(faces))
+    np.maximum.at(out, A.row, angles(normals[A.row], normals[A.col]))
     return out
 
 
@@ -91,8 +73,8 @@ def main():
             res = run(noisy, F, model, r=args.r, parametrization=S)
             IF, X0, X = res.icosphere_faces, res.remeshed, res.icosphere_vertices
             gt = res.icosphere_of(V)
-            ref = unit_normals(gt, IF)
-            err0, err = angles(unit_normals(X0, IF), ref), angles(unit_normals(X, IF), ref)
+            ref = per_face_normals(gt, IF)
+            err0, err = angles(per_face_normals(X0, IF), ref), angles(per_face_normals(X, IF), ref)
             c = crease(ref, IF)
             cells = []
             for lo, hi in zip(bins, bins[1:]):

@@ -91,14 +91,18 @@ class DenoiseResult:
     refine: int = 0
     validated_faces: np.ndarray | None = None
 
+    def _validated(self, V_other) -> np.ndarray:
+        """Other positions of the user's vertices, (n, 3), in the validated input's indexing, (n', 3)."""
+        V_other = np.asarray(V_other, dtype=np.float64)
+        kept = self.vertex_map >= 0
+        out = np.zeros((int(self.vertex_map.max()) + 1, 3))
+        out[self.vertex_map[kept]] = V_other[kept]
+        return out
+
     def icosphere_of(self, V_other) -> np.ndarray:
         """Push other positions of the user's vertices (e.g. the clean ground truth) through the same remesh
         operator as the noisy input: the paper's protocol for comparing on the remeshing."""
-        V_other = np.asarray(V_other, dtype=np.float64)
-        kept = self.vertex_map >= 0
-        cleaned = np.zeros((int(self.vertex_map.max()) + 1, 3))
-        cleaned[self.vertex_map[kept]] = V_other[kept]
-        return self.remeshing.apply((cleaned - self.centre) / self.scale) * self.scale + self.centre
+        return self.remeshing.apply((self._validated(V_other) - self.centre) / self.scale) * self.scale + self.centre
 
     def surface_normals_of(self, V_other) -> np.ndarray:
         """Unit face normals of the user's mesh with other vertex positions (e.g. the clean ground truth) at the
@@ -121,18 +125,12 @@ class DenoiseResult:
             Unit normals (zero rows for zero-area faces), one per row of ``icosphere_faces``.
         """
         import icosphere
+        from imdnet.baselines._mesh import per_face_normals
         from sphparam._raycast import RadialLocator
 
-        V_other = np.asarray(V_other, dtype=np.float64)
-        kept = self.vertex_map >= 0
-        Vc = np.zeros((int(self.vertex_map.max()) + 1, 3))
-        Vc[self.vertex_map[kept]] = V_other[kept]
         C = icosphere.icosphere(self.r)[0][self.icosphere_faces].mean(axis=1)  # (T, 3) spherical centroids
         face, _ = RadialLocator(self.parametrization, self.validated_faces).locate(C)
-        Fc = self.validated_faces[face]
-        n = np.cross(Vc[Fc[:, 1]] - Vc[Fc[:, 0]], Vc[Fc[:, 2]] - Vc[Fc[:, 0]])
-        length = np.linalg.norm(n, axis=1, keepdims=True)
-        return np.where(length > 0, n / np.where(length > 0, length, 1.0), 0.0)
+        return per_face_normals(self._validated(V_other), self.validated_faces[face])
 
 
 def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations: int,
