@@ -143,16 +143,26 @@ def test_denoise_both_connectivities_and_report(tmp_path, pipeline):
     assert Vo.shape == V.shape
     stats = json.loads(rep.read_text())
     assert stats["r"] == 2 and stats["E_theta_noisy"] > 0 and "network" in stats["seconds"]
-    k = DEFAULT_REFINE["normals"]
-    assert stats["transfer"] == "normals" and stats["refine"] == k
-    assert f"normals transfer, {k} iterations" in " ".join(res.stdout.split())  # the summary line (may wrap)
+    k = DEFAULT_REFINE["guided"]
+    assert stats["transfer"] == "guided" and stats["refine"] == k and stats["filter"]["b"] == stats["noise_estimate"]
+    line = " ".join(res.stdout.split())  # the summary line (may wrap)
+    assert f"guided transfer: noise b ≈ {stats['noise_estimate']:.3f}" in line and f"≤ {k} vertex iterations" in line
+    net, _ = load_model(model)
+    read = load_mesh(src)[0]
+    np.testing.assert_allclose(Vo, denoise(read, F, net), atol=1e-6)
+    # the guided options reach the Python API
+    out4 = tmp_path / "weak.ply"
+    res = runner.invoke(app, ["denoise", str(src), "-o", str(out4), "--model", str(model), "--strength", "0.05",
+                              "--normal-iters", "1", "--sigma-g", "0.3"])
+    assert res.exit_code == 0, res.output
+    np.testing.assert_allclose(load_mesh(out4)[0], denoise(read, F, net, strength=0.05, normal_iters=1,
+                                                           sigma_g=0.3), atol=1e-6)
     # the other transfer, through the CLI, is the Python API's
     out3 = tmp_path / "displ.ply"
     res = runner.invoke(app, ["denoise", str(src), "-o", str(out3), "--model", str(model), "--transfer",
                               "displacement", "--refine", "0"])
     assert res.exit_code == 0, res.output
-    net, _ = load_model(model)
-    expected = denoise(load_mesh(src)[0], F, net, transfer="displacement", refine=0)
+    expected = denoise(read, F, net, transfer="displacement", refine=0)
     np.testing.assert_allclose(load_mesh(out3)[0], expected, atol=1e-6)
     assert not np.allclose(load_mesh(out3)[0], Vo, atol=1e-6)
     out2 = tmp_path / "ico.off"
@@ -187,6 +197,11 @@ def test_denoise_is_deterministic(tmp_path, pipeline):
     (["--render", "x.jpg"], ".png"),
     (["--transfer", "splat"], "--transfer"),
     (["--refine", "-1"], "--refine"),
+    (["--strength", "strong"], "--strength"),
+    (["--strength", "-1"], "--strength"),
+    (["--sigma-n", "0"], "--sigma-n"),
+    (["--normal-iters", "-1"], "--normal-iters"),
+    (["--transfer", "normals", "--sigma-g", "0.3"], "--sigma-g only apply to --transfer guided"),
 ])
 def test_denoise_bad_options(tmp_path, args, match, pipeline):
     V, F = blob(1)
@@ -219,5 +234,5 @@ def test_denoise_help_states_the_default_iterations():
     res = runner.invoke(app, ["denoise", "--help"], terminal_width=200)
     text = " ".join(res.stdout.replace("│", " ").split())
     assert res.exit_code == 0
-    assert (f"default: {DEFAULT_REFINE['normals']} for normals, {DEFAULT_REFINE['displacement']} for displacement"
-            in text), text
+    assert (f"default: at most {DEFAULT_REFINE['guided']} for guided, {DEFAULT_REFINE['normals']} for normals, "
+            f"{DEFAULT_REFINE['displacement']} for displacement" in text), text

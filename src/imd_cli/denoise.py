@@ -21,11 +21,20 @@ def denoise_command(
     report: Path = typer.Option(None, "--report", help="Write timings and statistics as JSON."),
     threads: int = typer.Option(None, "--threads", help="torch CPU threads (default: torch's)."),
     seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
-    transfer: str = typer.Option("normals", "--transfer",
-                                 help="Back to the original connectivity: normals (vertex update of the input "
-                                      "towards the network's normals) | displacement (the network's displacements)."),
-    refine: int = typer.Option(None, "--refine", help="Vertex-update iterations (default: 3 for normals, 10 for "
-                                                      "displacement)."),
+    transfer: str = typer.Option("guided", "--transfer",
+                                 help="Back to the original connectivity: guided (your mesh's own normals filtered, "
+                                      "steered by the network) | normals (vertex update of the input towards the "
+                                      "network's normals) | displacement (the network's displacements)."),
+    refine: int = typer.Option(None, "--refine", help="Vertex-update iterations (default: at most 20 for guided, "
+                                                      "3 for normals, 10 for displacement)."),
+    strength: str = typer.Option("auto", "--strength",
+                                 help="guided: the noise level b to filter for (auto: measured on IN)."),
+    sigma_n: float = typer.Option(None, "--sigma-n", help="guided: range width on the normals (overrides "
+                                                          "--strength's)."),
+    sigma_g: float = typer.Option(None, "--sigma-g", help="guided: range width on the network's field (overrides "
+                                                          "--strength's)."),
+    normal_iters: int = typer.Option(None, "--normal-iters", help="guided: normal filtering iterations (overrides "
+                                                                  "--strength's)."),
     repair: bool = typer.Option(False, "--repair/--no-repair",
                                 help="If IN is not closed genus 0, run `imd repair` on it first (in memory; "
                                      "--connectivity original then means the repaired mesh's)."),
@@ -48,6 +57,7 @@ def denoise_command(
             raise ValueError(f"--transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
         if refine is not None and refine < 0:
             raise ValueError(f"--refine must be >= 0, got {refine}")
+        guided = _guided_options(transfer, strength, sigma_n, sigma_g, normal_iters)
         if device.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError("--device cuda requested but no GPU is available")
         if r is not None and not 1 <= r <= 8:
@@ -83,7 +93,7 @@ def denoise_command(
         with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
                       transient=True) as bar:
             task = bar.add_task("denoise", total=1.0)
-            res = run(V, F, net, r=r, seed=seed, device=device, transfer=transfer, refine=refine,
+            res = run(V, F, net, r=r, seed=seed, device=device, transfer=transfer, refine=refine, **guided,
                       progress=lambda st, fr: bar.update(task, completed=fr, description=st))
         for note in res.notes:
             console.print(f"note: {note}")
@@ -97,6 +107,9 @@ def denoise_command(
         stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
                  "connectivity": connectivity, "transfer": res.transfer, "refine": res.refine,
                  "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
+        if res.transfer == "guided":
+            stats["noise_estimate"] = res.noise_estimate
+            stats["filter"] = res.filter
         if repaired is not None:
             stats["repair_notes"] = repaired.notes
         if Vgt is not None:
@@ -123,10 +136,37 @@ def denoise_command(
     parts = ", ".join(f"{k} {v:.2f} s" for k, v in stages.times.items())
     how = f"original, {stats['transfer']} transfer, {stats['refine']} iterations" if connectivity == "original" \
         else connectivity
+    if connectivity == "original" and res.transfer == "guided":
+        p = res.filter
+        how = (f"original, guided transfer: noise b ≈ {res.noise_estimate:.3f}, filtered for b = {p['b']:.3f} "
+               f"(σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, {p['normal_iters']} normal iterations, "
+               f"≤ {res.refine} vertex iterations)")
     line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
     if Vgt is not None:
         line += f"; E_θ {stats['E_theta_noisy']:.2f}° → {stats['E_theta']:.2f}°"
     Console().print(line, highlight=False)
+
+
+def _guided_options(transfer, strength, sigma_n, sigma_g, normal_iters) -> dict:
+    """The keyword arguments of ``imdnet.denoise.run`` for the "guided" options given on the command line."""
+    given = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("normal_iters", normal_iters))
+             if v is not None}
+    if strength != "auto":
+        try:
+            given["strength"] = float(strength)
+        except ValueError:
+            raise ValueError(f"--strength must be auto or a noise level b >= 0, got {strength!r}") from None
+        if not (given["strength"] >= 0 and given["strength"] < float("inf")):
+            raise ValueError(f"--strength must be auto or a noise level b >= 0, got {strength!r}")
+    if transfer != "guided" and given:
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise ValueError(f"{flags} only apply to --transfer guided, got --transfer {transfer}")
+    for key in ("sigma_n", "sigma_g"):
+        if key in given and not (given[key] > 0 and given[key] < float("inf")):
+            raise ValueError(f"--{key.replace('_', '-')} must be > 0, got {given[key]}")
+    if given.get("normal_iters", 0) < 0:
+        raise ValueError(f"--normal-iters must be >= 0, got {normal_iters}")
+    return given
 
 
 def _repair_if_needed(V, F, gt, inp, stages, console):

@@ -51,11 +51,15 @@ def test_oracle_network_gives_a_clean_mesh_in_the_original_connectivity(noisy_bl
     assert e_refined < 0.35 * e_noisy and e_refined <= e_cells + 1e-9, (e_noisy, e_cells, e_refined)
     if r == 5:  # all 2562 vertices are alone in their cell: the displacement alone is exact
         assert e_cells < 1e-3
-    # the default transfer integrates the oracle's normals from the noisy positions: no exact positions, but the
-    # normals approach the clean ones with the iterations (measured r=4: 28.5° → 3 it. 3.9°, 20 it. 0.76°)
-    e3 = angular_error(run(noisy, F, net).vertices, V, F)
-    e20 = angular_error(run(noisy, F, net, refine=20).vertices, V, F)
+    # "normals" integrates the oracle's normals from the noisy positions: no exact positions, but the normals
+    # approach the clean ones with the iterations (measured r=4: 28.5° → 3 it. 3.9°, 20 it. 0.76°)
+    e3 = angular_error(run(noisy, F, net, transfer="normals").vertices, V, F)
+    e20 = angular_error(run(noisy, F, net, transfer="normals", refine=20).vertices, V, F)
     assert e20 < e3 < 0.5 * e_noisy, (e_noisy, e3, e20)
+    # the default ("guided") filters the input's own normals; the oracle's field only steers it
+    res = run(noisy, F, net)
+    assert res.transfer == "guided" and abs(res.noise_estimate - 0.3) < 0.075, res.noise_estimate
+    assert angular_error(res.vertices, V, F) < 0.35 * e_noisy
 
 
 def test_refine_zero_returns_the_input_and_bad_options_are_refused(noisy_blob):
@@ -70,6 +74,26 @@ def test_refine_zero_returns_the_input_and_bad_options_are_refused(noisy_blob):
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="refine must be a non-negative integer"):
             run(noisy, F, identity, refine=bad)
+    for kwargs, message in (({"strength": "high"}, "strength must be 'auto' or a noise level"),
+                            ({"strength": -0.1}, "strength must be 'auto' or a noise level"),
+                            ({"sigma_n": 0}, "sigma_n must be finite and > 0"),
+                            ({"normal_iters": -3}, "normal_iters must be >= 0"),
+                            ({"transfer": "normals", "sigma_g": 0.3}, "sigma_g only apply to transfer='guided'"),
+                            ({"transfer": "displacement", "strength": 0.2}, "strength only apply to")):
+        with pytest.raises(ValueError, match=message):
+            run(noisy, F, identity, **kwargs)
+
+
+def test_guided_strength_and_overrides_are_used_and_reported(noisy_blob):
+    V, F, noisy = noisy_blob
+    identity = IMDNet(r=3, widths=(2, 2))
+    auto = run(noisy, F, identity)
+    assert auto.filter["b"] == auto.noise_estimate and auto.refine == 20
+    fixed = run(noisy, F, identity, strength=0.05, normal_iters=1, parametrization=auto.parametrization)
+    assert fixed.filter["b"] == 0.05 and fixed.filter["normal_iters"] == 1
+    assert fixed.noise_estimate == auto.noise_estimate  # measured in any case, reported
+    # a weaker filter leaves more of the noise
+    assert angular_error(fixed.vertices, V, F) > angular_error(auto.vertices, V, F)
 
 
 def test_denoise_icosphere_returns_the_level_mesh(noisy_blob):

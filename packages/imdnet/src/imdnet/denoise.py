@@ -15,13 +15,12 @@ __all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "lo
 #: The shipped default model (see packages/imdnet/MODEL_CARD.md).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetensors"
 
-#: How the network's result goes back to the user's connectivity (see :func:`run`).
-TRANSFERS = ("normals", "displacement")
-#: Vertex-update iterations per transfer when ``refine`` is not given. For "normals", 3: the best at low noise
-#: (b = 0.1) on the default model's 25 training shared meshes with ``bench/tune_transfer.py``, where following the
-#: network further over-smooths; more iterations win at b >= 0.2 (MODEL_CARD.md, "Back to the original
-#: connectivity": pass ``refine=10`` for heavy noise). "displacement" keeps its 10.
-DEFAULT_REFINE = {"normals": 3, "displacement": 10}
+#: How the network's result goes back to the user's connectivity (see :func:`run`); the first is the default.
+TRANSFERS = ("guided", "normals", "displacement")
+#: Vertex-update iterations per transfer when ``refine`` is not given. For "guided", the cap of an update run to
+#: convergence (:data:`imdnet.guided.MAX_VERTEX_ITERS`). For "normals", 3: following the network's field further
+#: over-smooths at low noise (MODEL_CARD.md, "Back to the original connectivity"). "displacement" keeps its 10.
+DEFAULT_REFINE = {"guided": 20, "normals": 3, "displacement": 10}
 
 
 def load_default_model(device="cpu", r: int | None = None):
@@ -69,7 +68,13 @@ class DenoiseResult:
     transfer : str
         The transfer used (see :func:`run`).
     refine : int
-        The vertex-update iterations used (``DEFAULT_REFINE[transfer]`` when none were given).
+        The vertex-update iterations used (``DEFAULT_REFINE[transfer]`` when none were given; with "guided"
+        the cap of the update run to convergence).
+    noise_estimate : float or None
+        With "guided": the noise level b measured on the input (:func:`imdnet.guided.estimate_noise`).
+    filter : dict or None
+        With "guided": the filter parameters used (``sigma_n``, ``sigma_g``, ``normal_iters``, and ``b``, the
+        noise level they were chosen for).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
     """
@@ -87,9 +92,11 @@ class DenoiseResult:
     centre: np.ndarray | None = None
     scale: float = 1.0
     parametrization: np.ndarray | None = None
-    transfer: str = "normals"
+    transfer: str = "guided"
     refine: int = 0
     validated_faces: np.ndarray | None = None
+    noise_estimate: float | None = None
+    filter: dict | None = None
 
     def _validated(self, V_other) -> np.ndarray:
         """Other positions of the user's vertices, (n, 3), in the validated input's indexing, (n', 3)."""
@@ -147,17 +154,23 @@ def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations:
                          iterations, movable)
 
 
-def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "normals",
-        refine: int | None = None, progress=None, parametrization: np.ndarray | None = None) -> DenoiseResult:
+def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "guided",
+        refine: int | None = None, strength="auto", sigma_n: float | None = None, sigma_g: float | None = None,
+        normal_iters: int | None = None, progress=None, parametrization: np.ndarray | None = None) -> DenoiseResult:
     """The full pipeline; :func:`denoise` and :func:`denoise_icosphere` return parts of its result.
 
-    Back to the original connectivity (``transfer``), both through the *denoised normal field*: the network
-    output's vertex normals, interpolated on the icosphere at each input face's spherical centroid.
+    Back to the original connectivity (``transfer``), all through the *denoised normal field*: the network
+    output's vertex normals on the icosphere, read at each input face's spherical image.
 
-    ``"normals"`` (default)
+    ``"guided"`` (default)
+        The input's own face normals are filtered at its own resolution, with the network's field (averaged
+        over each face's footprint, :func:`imdnet.guided.face_guidance`) as a joint range term beside the
+        bilateral one (:func:`imdnet.guided.guided_filter`); then the vertex update runs to convergence. The
+        strength (range widths, iteration count) follows the noise level measured on the input
+        (:func:`imdnet.guided.estimate_noise`, :func:`imdnet.guided.strength`), or the ``strength`` given.
+    ``"normals"``
         ``refine`` iterations of the normal-integration vertex update (:func:`fit_to_normals`) of every input
-        vertex, **from its noisy position**, towards that field. The network decides the normals, the update
-        their integration; few iterations keep the vertices near the input (the iteration count is the fidelity
+        vertex, **from its noisy position**, towards the field itself (the iteration count is the fidelity
         control: more iterations follow the field further, also where it is smoother than the true surface).
     ``"displacement"``
         Every input vertex falls in exactly one icosphere cell and is moved by the network's displacement of
@@ -179,11 +192,17 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         Parametrization seed (the result is deterministic).
     device : str
         ``"cpu"`` or ``"cuda"``.
-    transfer : {"normals", "displacement"}
+    transfer : {"guided", "normals", "displacement"}
         See above.
     refine : int, optional
-        Vertex-update iterations (default :data:`DEFAULT_REFINE` of ``transfer``; 0: with "normals" the input
-        comes back unchanged, with "displacement" only the cell displacements are applied).
+        Vertex-update iterations (default :data:`DEFAULT_REFINE` of ``transfer``; with "guided" the cap of the
+        update run to convergence; 0: with "guided" / "normals" the input comes back unchanged, with
+        "displacement" only the cell displacements are applied).
+    strength : "auto" or float
+        With "guided": the noise level b the filter is set for; ``"auto"`` measures it on the input.
+    sigma_n, sigma_g : float, optional
+    normal_iters : int, optional
+        With "guided": override the parameters that ``strength`` chose (see :func:`imdnet.guided.guided_filter`).
     progress : callable, optional
         ``progress(stage, fraction)``.
     parametrization : (n', 3) float array, optional
@@ -199,6 +218,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     refine = DEFAULT_REFINE[transfer] if refine is None else refine
     if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 0:
         raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
+    guided = _guided_settings(transfer, strength, sigma_n, sigma_g, normal_iters)
     times: dict = {}
     notes: list = []
     report = progress or (lambda stage, frac: None)
@@ -241,11 +261,23 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     times["network"] = time.perf_counter() - t
     report("network", 1.0)
     t = time.perf_counter()
-    if transfer == "normals":
+    noise, params = None, None
+    if transfer == "guided":
+        from imdnet.guided import estimate_noise, face_guidance, guided_filter
+        from imdnet.guided import strength as strength_for
+        from imdnet.noise import vertex_normals
+
+        noise = estimate_noise(Vn, Fc)
+        b = noise if guided["strength"] == "auto" else guided["strength"]
+        params = {**strength_for(b), **guided["overrides"]}
+        G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
+        out_clean = guided_filter(Vn, Fc, G, **params, max_vertex_iters=refine)
+        params = {"b": float(b), **params}
+    elif transfer == "normals":
         out_clean = Vn.copy()
     else:
         out_clean = Vn + (y - rm.vertices)[rm.cell_of]
-    if refine > 0:
+    if refine > 0 and transfer != "guided":
         from imdnet.noise import vertex_normals
         from sphparam.transfer import transfer_back
 
@@ -266,7 +298,35 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
                          notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale),
                          parametrization=S, transfer=transfer, refine=int(refine),
-                         validated_faces=np.asarray(Fc, dtype=np.int64))
+                         validated_faces=np.asarray(Fc, dtype=np.int64), noise_estimate=noise, filter=params)
+
+
+def _guided_settings(transfer, strength, sigma_n, sigma_g, normal_iters) -> dict:
+    """Check the "guided" transfer's options (before the slow stages); raise if they are given to another."""
+    from imdnet.baselines._mesh import check_iterations, check_positive
+
+    overrides = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("normal_iters", normal_iters))
+                 if v is not None}
+    if transfer != "guided":
+        if overrides or not (isinstance(strength, str) and strength == "auto"):
+            given = ", ".join([*overrides, *([] if isinstance(strength, str) and strength == "auto"
+                                             else ["strength"])])
+            raise ValueError(f"{given} only apply to transfer='guided', got transfer={transfer!r}")
+        return {}
+    if isinstance(strength, str):
+        if strength != "auto":
+            raise ValueError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
+    elif isinstance(strength, bool) or not isinstance(strength, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(strength) or strength < 0:
+        raise ValueError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
+    else:
+        strength = float(strength)
+    for key in ("sigma_n", "sigma_g"):
+        if key in overrides:
+            overrides[key] = check_positive(overrides[key], key)
+    if "normal_iters" in overrides:
+        overrides["normal_iters"] = check_iterations(overrides["normal_iters"], "normal_iters")
+    return {"strength": strength, "overrides": overrides}
 
 
 def denoise(V, F, model=None, **kwargs) -> np.ndarray:

@@ -272,7 +272,7 @@ def mean_adjacent_distance(C: np.ndarray, A: sparse.csr_matrix) -> float:
 
 
 def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
-                  movable: np.ndarray | None = None) -> np.ndarray:
+                  movable: np.ndarray | None = None, tol: float | None = None) -> np.ndarray:
     r"""Move the vertices to match target face normals (the iterative update of Sun et al. 2007).
 
     Each iteration sets, for every vertex :math:`x_i` with incident faces :math:`F(i)`,
@@ -294,6 +294,9 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
         Number of updates, ``>= 0``.
     movable : (n,) bool array, optional
         Only these vertices move (default: all).
+    tol : float, optional
+        Stop early, after the first iteration in which no vertex moved more than ``tol`` × the mean edge
+        length of ``V`` (``iterations`` is then the cap).
 
     Returns
     -------
@@ -323,6 +326,9 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
     avg = sparse.csr_matrix((inv[F.ravel()], (F.ravel(), faces)), shape=(n, m))  # (n, m) mean over F(i)
     Q = (avg @ (N[:, :, None] * N[:, None, :]).reshape(m, 9)).reshape(n, 3, 3)  # (n, 3, 3)
     keep = None if movable is None else ~np.asarray(movable, dtype=bool)
+    if tol is not None:
+        i, j = vertex_adjacency(F, n).nonzero()
+        tol = tol * float(np.linalg.norm(X[i] - X[j], axis=1).mean()) if i.size else 0.0
     for _ in range(iterations):
         C = face_centroids(X, F)  # (m, 3)
         b = avg @ (N * np.einsum("fk,fk->f", N, C)[:, None])  # (n, 3)
@@ -330,4 +336,6 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
         if keep is not None:
             step[keep] = 0.0
         X += step
+        if tol is not None and np.einsum("ij,ij->i", step, step).max() <= tol * tol:
+            break
     return X

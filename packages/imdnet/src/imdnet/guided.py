@@ -1,0 +1,274 @@
+r"""Network-guided normal filtering: the denoised mesh made at the user's own resolution, steered by the network.
+
+The network sees the mesh resampled on the icosphere; its normal field has the icosphere's resolution. The
+``"guided"`` transfer of :func:`imdnet.denoise.run` therefore does not copy that field onto the user's mesh: it
+filters the user's *own* face normals, and the network only decides which neighbours belong to the same smooth
+piece (a joint range term on its field, beside the bilateral term on the current normals). How strongly to
+filter follows from the noise measured on the input itself (:func:`estimate_noise`, :func:`strength`).
+
+Examples
+--------
+>>> import icosphere
+>>> from imdnet.metrics import angular_error
+>>> from imdnet.noise import gaussian_normal_noise, vertex_normals
+>>> V, F = icosphere.icosphere(3)
+>>> W = gaussian_normal_noise(V, F, 0.3, seed=0)
+>>> b = estimate_noise(W, F)
+>>> bool(0.2 < b < 0.4)
+True
+>>> X = guided_filter(W, F, per_face_normals(V, F), **strength(b))  # the clean normals as the guidance
+>>> bool(angular_error(X, V, F) < 0.2 * angular_error(W, V, F))
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+
+from imdnet.baselines._mesh import (
+    check_iterations,
+    check_positive,
+    doublearea,
+    face_adjacency,
+    face_centroids,
+    mean_adjacent_distance,
+    per_face_normals,
+    validate_mesh,
+    vertex_adjacency,
+    vertex_update,
+)
+
+__all__ = ["face_guidance", "estimate_noise", "strength", "guided_filter", "STRENGTH_TABLE", "VERTEX_TOL",
+           "MAX_VERTEX_ITERS"]
+
+#: The rule of :func:`strength`: rows ``(b, sigma_n, sigma_g, normal_iters)``, interpolated in ``b`` (clamped at
+#: both ends; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance fades out where it is ``inf``). Calibrated
+#: with ``bench/calibrate_guided.py`` on the default model's *training* shapes (shared meshes and procedural CAD
+#: parts, noisy copies at b = 0.05 ... 0.7), never on its validation shapes: the network's field separates
+#: neighbours usefully at low noise only, where it is closer to the surface than the noisy normals are.
+STRENGTH_TABLE = np.array([
+    [0.05, 0.5, 0.25, 4],
+    [0.10, 0.5, 0.25, 8],
+    [0.20, 0.5, 0.40, 15],
+    [0.30, 0.5, np.inf, 15],
+    [0.50, 0.5, np.inf, 40],
+    [0.70, 0.5, np.inf, 40],
+])
+#: The vertex update stops when no vertex moves more than this fraction of the mean edge length ...
+VERTEX_TOL = 1e-4
+#: ... or after this many iterations.
+MAX_VERTEX_ITERS = 20
+
+
+def _unit_rows(X: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length; zero rows stay zero."""
+    norm = np.linalg.norm(X, axis=1, keepdims=True)
+    return np.divide(X, norm, out=np.zeros_like(X), where=norm > 0)
+
+
+def face_guidance(S: np.ndarray, F: np.ndarray, r: int, normals: np.ndarray) -> np.ndarray:
+    """The network's normal field over each user face: the mean of the field at four points of its footprint.
+
+    The field (unit normals at the icosphere vertices) is interpolated at the spherical images of the face's
+    centroid and of the three points ``(4 v_k + v_0 + v_1 + v_2) / 6`` between it and the corners, and the four
+    values are averaged: a face that spans several icosphere cells gets the field over its footprint rather
+    than one sample.
+
+    Parameters
+    ----------
+    S : (n, 3) float array
+        Spherical map of the user's vertices (unit vectors).
+    F : (m, 3) int array
+        The user's faces.
+    r : int
+        Icosphere level of the field.
+    normals : (N_v, 3) float array
+        The field at the icosphere vertices (atlas order), e.g. the vertex normals of the network's output.
+
+    Returns
+    -------
+    G : (m, 3) float64 array
+        Unit vectors (a zero row where the field vanishes over the face).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(3)
+    >>> C, _ = icosphere.icosphere(2)
+    >>> G = face_guidance(V, F, 2, C)  # the sphere's own normals: each face gets its outward direction
+    >>> bool(np.all((G * per_face_normals(V, F)).sum(axis=1) > 0.99))
+    True
+    """
+    from sphparam.transfer import transfer_back
+
+    S = np.asarray(S, dtype=np.float64)
+    P = S[np.asarray(F)]  # (m, 3, 3)
+    total = P.sum(axis=1)
+    points = [total / 3.0] + [(4.0 * P[:, k] + total) / 6.0 for k in range(3)]
+    G = sum(transfer_back(int(r), _unit_rows(p), normals) for p in points)
+    return _unit_rows(G)
+
+
+def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
+    r"""The noise level ``b`` of a mesh, estimated from the mesh alone (σ = b · mean edge length).
+
+    Each vertex's offset from the mean of its neighbours, along its vertex normal, is measured against the
+    mean edge length (edges projected onto the tangent plane, so that the noise does not lengthen them); the
+    median over the vertices (robust to creases and corners) is mapped to ``b`` by a calibrated monotone curve.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        A triangle mesh.
+
+    Returns
+    -------
+    b : float
+        ``>= 0``. On a clean, finely tessellated smooth mesh it is near 0; coarse tessellations of curved
+        surfaces read as some noise.
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> from imdnet.noise import gaussian_normal_noise
+    >>> V, F = icosphere.icosphere(4)
+    >>> round(estimate_noise(gaussian_normal_noise(V, F, 0.2, seed=1), F), 1)
+    0.2
+    """
+    from imdnet.noise import vertex_normals
+
+    V, F = validate_mesh(V, F)
+    A = vertex_adjacency(F, len(V))
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    used = deg > 0
+    if not used.any():
+        return 0.0
+    Nv = vertex_normals(V, F)
+    offset = V - np.divide(A @ V, deg[:, None], out=np.zeros_like(V), where=deg[:, None] > 0)
+    along = np.abs(np.einsum("ij,ij->i", offset, Nv))[used]
+    i, j = sparse.triu(A).nonzero()
+    e = V[j] - V[i]
+    nb = _unit_rows(Nv[i] + Nv[j])
+    length = float(np.linalg.norm(e - np.einsum("ij,ij->i", e, nb)[:, None] * nb, axis=1).mean())
+    if not length > 0:
+        return 0.0
+    return float(np.interp(np.median(along) / length, *_NOISE_CURVE))
+
+
+#: ``estimate_noise``'s curve: the median normal offset / tangential edge length (first row) of noisy copies
+#: at the noise levels of the second row (calibrated with ``bench/calibrate_guided.py``).
+_NOISE_CURVE = (np.array([0.0, 0.043, 0.078, 0.147, 0.213, 0.318, 0.395, 1.0]),
+                np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 2.0]))
+
+
+def strength(b: float) -> dict:
+    """The filter parameters for noise level ``b``: :data:`STRENGTH_TABLE` interpolated (clamped at its ends).
+
+    Parameters
+    ----------
+    b : float
+        Noise level (e.g. :func:`estimate_noise` of the input), ``>= 0``.
+
+    Returns
+    -------
+    params : dict
+        ``sigma_n``, ``sigma_g`` (floats) and ``normal_iters`` (int): keyword arguments of :func:`guided_filter`.
+
+    Examples
+    --------
+    >>> strength(0.1)
+    {'sigma_n': 0.5, 'sigma_g': 0.25, 'normal_iters': 8}
+    >>> strength(0.5)["sigma_g"]  # the guidance is off at high noise
+    inf
+    """
+    if isinstance(b, bool) or not isinstance(b, (int, float, np.integer, np.floating)) or not np.isfinite(b) \
+            or b < 0:
+        raise ValueError(f"b must be a finite number >= 0, got {b!r}")
+    T = STRENGTH_TABLE
+    weight = float(np.interp(b, T[:, 0], 1.0 / T[:, 2] ** 2))  # 1 / sigma_g², 0 where the guidance is off
+    return {"sigma_n": float(np.interp(b, T[:, 0], T[:, 1])), "sigma_g": float(1.0 / np.sqrt(weight)) if weight > 0
+            else np.inf, "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 3]))))}
+
+
+def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float, sigma_g: float,
+                  normal_iters: int, vertex_tol: float = VERTEX_TOL,
+                  max_vertex_iters: int = MAX_VERTEX_ITERS) -> np.ndarray:
+    r"""Filter the mesh's face normals with a guidance field, then move the vertices to them.
+
+    Normal step, ``normal_iters`` times, over the vertex ring :math:`\mathcal R(i)` of each face *including the
+    face itself* (centroids :math:`c` and areas :math:`A` of the input mesh, fixed):
+
+    .. math:: n_i \leftarrow \mathrm{normalize}\Big(\sum_{j \in \mathcal R(i)} A_j\,
+              e^{-\|c_i - c_j\|^2 / 2\sigma_c^2}\, e^{-\|g_i - g_j\|^2 / 2\sigma_g^2}\,
+              e^{-\|n_i - n_j\|^2 / 2\sigma_n^2}\, n_j\Big)
+
+    with :math:`\sigma_c` the mean centroid distance of edge-adjacent faces. The guidance term only *separates*
+    neighbours (where the field sees a crease that the noisy normals hide); it never pulls the result towards
+    the field, so where the field is wrong or smooths a crease over, the bilateral term on the current normals
+    still keeps the pieces apart. A constant guidance gives the bilateral normal filter (with the central
+    face). Then the vertex update of Sun et al. 2007 (:func:`imdnet.baselines._mesh.vertex_update`) runs until
+    no vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        A consistently oriented triangle mesh (the noisy input).
+    G : (m, 3) float array
+        Unit guidance normals, one per face (e.g. :func:`face_guidance`).
+    sigma_n, sigma_g : float
+        Range widths on the current normals and on the guidance, ``> 0`` (``inf`` switches a term off).
+    normal_iters : int
+        Normal filtering iterations, ``>= 0``.
+    vertex_tol : float
+        Convergence tolerance of the vertex update, ``> 0``.
+    max_vertex_iters : int
+        Its iteration cap, ``>= 0``.
+
+    Returns
+    -------
+    V_denoised : (n, 3) float64 array
+        A new array in the vertex order of ``V``.
+
+    Raises
+    ------
+    ValueError, TypeError
+        On bad arrays or parameters (the message names the argument).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(2)
+    >>> X = guided_filter(V, F, per_face_normals(V, F), sigma_n=0.3, sigma_g=0.3, normal_iters=0)
+    >>> bool(np.allclose(X, V))  # no filtering: the vertex update keeps a mesh at its own normals
+    True
+    """
+    X, F = validate_mesh(V, F)
+    G = np.asarray(G, dtype=np.float64)
+    if G.shape != F.shape:
+        raise ValueError(f"G must be ({len(F)}, 3), one guidance normal per face, got {G.shape}")
+    if not np.all(np.isfinite(G)):
+        raise ValueError("G must be finite")
+    sigma_n = np.inf if sigma_n == np.inf else check_positive(sigma_n, "sigma_n")
+    sigma_g = np.inf if sigma_g == np.inf else check_positive(sigma_g, "sigma_g")
+    normal_iters = check_iterations(normal_iters, "normal_iters")
+    vertex_tol = check_positive(vertex_tol, "vertex_tol")
+    max_vertex_iters = check_iterations(max_vertex_iters, "max_vertex_iters")
+    n = len(X)
+    N = per_face_normals(X, F)  # (m, 3)
+    C = face_centroids(X, F)
+    sigma_c = mean_adjacent_distance(C, face_adjacency(F, n, "edge"))
+    if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
+        return X
+    ring = (face_adjacency(F, n, "vertex") + sparse.identity(len(F), format="csr")).tocsr()
+    ring.sort_indices()
+    rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices
+    fixed = 0.5 * doublearea(X, F)[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2)
+    fixed *= np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
+    for _ in range(normal_iters):
+        w = fixed * np.exp(-0.5 * np.sum((N[rows] - N[cols]) ** 2, axis=1) / sigma_n**2)
+        S = sparse.csr_matrix((w, cols, ring.indptr), shape=ring.shape) @ N
+        N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
+    return vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)

@@ -1,0 +1,165 @@
+"""The network-guided normal filter: oracle, bilateral identity, noise estimate, determinism, parameter checks."""
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+import icosphere
+from imdnet.baselines import bilateral_normal_filter
+from imdnet.baselines._mesh import (
+    doublearea,
+    face_adjacency,
+    face_centroids,
+    mean_adjacent_distance,
+    per_face_normals,
+    vertex_update,
+)
+from imdnet.baselines.bilateral import _bnf_step
+from imdnet.guided import STRENGTH_TABLE, estimate_noise, face_guidance, guided_filter, strength
+from imdnet.metrics import angular_error
+from imdnet.noise import gaussian_normal_noise
+from imdnet.shapes import blob_shape, cad_shape
+
+from .conftest import blob
+
+
+@pytest.fixture(scope="module")
+def part():
+    return cad_shape(5, n_vertices=2500)
+
+
+@pytest.mark.parametrize("b", [0.3, 0.5])
+def test_with_the_clean_normals_as_guidance_the_filter_halves_bnf(part, b):
+    V, F = part
+    noisy = gaussian_normal_noise(V, F, b, seed=1)
+    oracle = guided_filter(noisy, F, per_face_normals(V, F), sigma_n=np.inf, sigma_g=0.2, normal_iters=30)
+    e_bnf = angular_error(bilateral_normal_filter(noisy, F), V, F)
+    # measured (2570 vertices): b=0.3 1.43° vs BNF 3.31°, b=0.5 2.38° vs 8.91°
+    assert angular_error(oracle, V, F) <= 0.5 * e_bnf
+
+
+def _slow_bilateral_step(N, V, F, sigma_n):
+    """One bilateral normal step over the vertex ring including the face itself, written as plain loops."""
+    C, A = face_centroids(V, F), 0.5 * doublearea(V, F)
+    sigma_c = mean_adjacent_distance(C, face_adjacency(F, len(V), "edge"))
+    out = np.zeros_like(N)
+    for i in range(len(F)):
+        for j in range(len(F)):
+            if j == i or set(F[i]) & set(F[j]):
+                w = A[j] * np.exp(-np.sum((C[i] - C[j]) ** 2) / (2 * sigma_c**2)) \
+                    * np.exp(-np.sum((N[i] - N[j]) ** 2) / (2 * sigma_n**2))
+                out[i] += w * N[j]
+        out[i] /= np.linalg.norm(out[i])
+    return out
+
+
+def test_a_constant_guidance_gives_the_bilateral_filter():
+    V, F = blob(1, level=2)
+    noisy = gaussian_normal_noise(V, F, 0.3, seed=0)
+    N0 = per_face_normals(noisy, F)
+    # the filter's normals are what its vertex update is fitted to: compare the vertices after 10 iterations
+    for k in (1, 3):
+        N = N0
+        ref = N0
+        for _ in range(k):
+            ref = _slow_bilateral_step(ref, noisy, F, 0.35)
+        ring = (face_adjacency(F, len(V), "vertex") + sparse.identity(len(F), format="csr")).tocsr()
+        ring.sort_indices()
+        rows = np.repeat(np.arange(len(F)), np.diff(ring.indptr))
+        C = face_centroids(noisy, F)
+        sigma_c = mean_adjacent_distance(C, face_adjacency(F, len(V), "edge"))
+        spatial = 0.5 * doublearea(noisy, F)[ring.indices] * np.exp(
+            -0.5 * np.sum((C[rows] - C[ring.indices]) ** 2, axis=1) / sigma_c**2)
+        for _ in range(k):
+            N = _bnf_step(N, ring, spatial, 0.35)  # the project's BNF step, with the central face
+        np.testing.assert_allclose(N, ref, atol=1e-12)
+        G = np.tile([0.0, 0.0, 1.0], (len(F), 1))
+        X = guided_filter(noisy, F, G, sigma_n=0.35, sigma_g=0.3, normal_iters=k, max_vertex_iters=10,
+                          vertex_tol=1e-300)
+        np.testing.assert_allclose(X, vertex_update(noisy, F, ref, 10), atol=1e-12)
+    # guidance equal to the noisy normals and an infinitely wide bilateral term: one step is the same filter
+    X = guided_filter(noisy, F, N0, sigma_n=np.inf, sigma_g=0.35, normal_iters=1, max_vertex_iters=10,
+                      vertex_tol=1e-300)
+    np.testing.assert_allclose(X, vertex_update(noisy, F, _slow_bilateral_step(N0, noisy, F, 0.35), 10),
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("b", [0.1, 0.2, 0.5])
+def test_the_noise_estimate_is_within_25_percent_on_procedural_shapes(part, b):
+    shapes = [part, blob_shape(3)]
+    for V, F in shapes:
+        est = estimate_noise(gaussian_normal_noise(V, F, b, seed=2), F)
+        assert abs(est - b) <= 0.25 * b, (len(V), b, est)
+
+
+def test_the_noise_estimate_of_a_fine_clean_sphere_is_near_zero():
+    V, F = icosphere.icosphere(5)
+    assert estimate_noise(V, F) < 0.03  # the tessellation's own curvature reads as b ≈ 0.02
+    # and it is scale- and translation-invariant
+    W = gaussian_normal_noise(V, F, 0.2, seed=0)
+    assert estimate_noise(W, F) == pytest.approx(estimate_noise(3.5 * W + 7.0, F), rel=1e-9)
+
+
+def test_strength_interpolates_the_table_and_grows_with_the_noise():
+    for row in STRENGTH_TABLE:
+        p = strength(float(row[0]))
+        assert (p["sigma_n"], p["sigma_g"], p["normal_iters"]) == (row[1], row[2], int(row[3]))
+    iters = [strength(b)["normal_iters"] for b in np.linspace(0, 2, 41)]
+    assert iters == sorted(iters)
+    assert strength(0.0) == strength(float(STRENGTH_TABLE[0, 0]))  # clamped at both ends
+    assert strength(5.0) == strength(float(STRENGTH_TABLE[-1, 0]))
+
+
+def test_face_guidance_reproduces_a_linear_field():
+    V, F = icosphere.icosphere(3)
+    C, _ = icosphere.icosphere(2)
+    A = np.array([[1.0, 0.2, 0.0], [0.0, 1.0, 0.3], [0.1, 0.0, 1.0]])
+    G = face_guidance(V, F, 2, np.ones((len(C), 1)) * [0.0, 0.0, 1.0] + 0.0 * C)
+    np.testing.assert_allclose(G, np.tile([0.0, 0.0, 1.0], (len(F), 1)), atol=1e-12)
+    G = face_guidance(V, F, 2, C @ A.T)
+    # the interpolation is exact for affine values: the mean over the four chord points, normalised
+    assert G.shape == (len(F), 3) and np.allclose(np.linalg.norm(G, axis=1), 1.0)
+
+
+def test_guided_filter_is_deterministic_and_leaves_its_inputs(part):
+    V, F = part
+    noisy = gaussian_normal_noise(V, F, 0.2, seed=3)
+    G = per_face_normals(V, F)
+    keep = noisy.copy(), G.copy()
+    a = guided_filter(noisy, F, G, **strength(0.2))
+    b = guided_filter(noisy, F, G, **strength(0.2))
+    assert np.array_equal(a, b)
+    assert np.array_equal(noisy, keep[0]) and np.array_equal(G, keep[1])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"sigma_n": 0.0}, "sigma_n must be finite and > 0"),
+    ({"sigma_g": -1.0}, "sigma_g must be finite and > 0"),
+    ({"sigma_n": float("nan")}, "sigma_n must be finite and > 0"),
+    ({"normal_iters": -1}, "normal_iters must be >= 0"),
+    ({"vertex_tol": 0.0}, "vertex_tol must be finite and > 0"),
+    ({"max_vertex_iters": -2}, "max_vertex_iters must be >= 0"),
+])
+def test_guided_filter_rejects_bad_parameters(kwargs, message):
+    V, F = icosphere.icosphere(1)
+    params = {"sigma_n": 0.3, "sigma_g": 0.3, "normal_iters": 2, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        guided_filter(V, F, per_face_normals(V, F), **params)
+
+
+def test_guided_filter_rejects_bad_guidance():
+    V, F = icosphere.icosphere(1)
+    with pytest.raises(ValueError, match=r"G must be \(80, 3\)"):
+        guided_filter(V, F, np.zeros((79, 3)), sigma_n=0.3, sigma_g=0.3, normal_iters=1)
+    G = per_face_normals(V, F)
+    G[3, 0] = np.nan
+    with pytest.raises(ValueError, match="G must be finite"):
+        guided_filter(V, F, G, sigma_n=0.3, sigma_g=0.3, normal_iters=1)
+    with pytest.raises(TypeError, match="normal_iters must be a non-negative int"):
+        guided_filter(V, F, per_face_normals(V, F), sigma_n=0.3, sigma_g=0.3, normal_iters=2.0)
+
+
+@pytest.mark.parametrize("b", [-0.1, float("nan"), float("inf"), True, "low"])
+def test_strength_rejects_bad_levels(b):
+    with pytest.raises(ValueError, match="b must be a finite number >= 0"):
+        strength(b)
