@@ -39,8 +39,8 @@ from imdnet.baselines._mesh import (
     vertex_update,
 )
 
-__all__ = ["face_guidance", "estimate_noise", "strength", "guided_filter", "STRENGTH_TABLE", "VERTEX_TOL",
-           "MAX_VERTEX_ITERS"]
+__all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "STRENGTH_TABLE",
+           "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
 #: The rule of :func:`strength`: rows ``(b, sigma_n, sigma_g, normal_iters)``, interpolated in ``b`` (clamped at
 #: both ends; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance fades out where it is ``inf``). Calibrated
@@ -137,6 +137,19 @@ def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
     >>> round(estimate_noise(gaussian_normal_noise(V, F, 0.2, seed=1), F), 1)
     0.2
     """
+    return float(np.interp(offset_ratio(V, F), *_NOISE_CURVE))
+
+
+def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
+    """What :func:`estimate_noise` measures: the median offset of the vertices from their neighbours' mean along
+    their normals, over the mean tangential edge length (0 for a mesh without edges).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> bool(offset_ratio(*icosphere.icosphere(4)) < 0.05)  # a clean sphere: its curvature only
+    True
+    """
     from imdnet.noise import vertex_normals
 
     V, F = validate_mesh(V, F)
@@ -152,9 +165,7 @@ def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
     e = V[j] - V[i]
     nb = _unit_rows(Nv[i] + Nv[j])
     length = float(np.linalg.norm(e - np.einsum("ij,ij->i", e, nb)[:, None] * nb, axis=1).mean())
-    if not length > 0:
-        return 0.0
-    return float(np.interp(np.median(along) / length, *_NOISE_CURVE))
+    return float(np.median(along) / length) if length > 0 else 0.0
 
 
 #: ``estimate_noise``'s curve: the median normal offset / tangential edge length (first row) of noisy copies
