@@ -15,7 +15,7 @@ from imdnet.baselines._mesh import (
     vertex_update,
 )
 from imdnet.baselines.bilateral import _bnf_step
-from imdnet.guided import STRENGTH_TABLE, estimate_noise, face_guidance, guided_filter, strength
+from imdnet.guided import STRENGTH_TABLE, estimate_noise, face_guidance, guided_filter, refereed_filter, strength
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
 from imdnet.shapes import blob_shape, cad_shape
@@ -163,3 +163,16 @@ def test_guided_filter_rejects_bad_guidance():
 def test_strength_rejects_bad_levels(b):
     with pytest.raises(ValueError, match="b must be a finite number >= 0"):
         strength(b)
+
+
+def test_the_referee_refuses_a_filter_that_moves_away_from_the_guidance():
+    V, F = blob(2, level=3)
+    noisy = gaussian_normal_noise(V, F, 0.2, seed=4)
+    # guidance = the input's own normals: any filtering moves away from it, so it is refused down to 0 iterations
+    X, k = refereed_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
+    assert k == 0
+    np.testing.assert_allclose(X, guided_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf,
+                                                normal_iters=0), atol=0)
+    # the clean normals as guidance: accepted as asked
+    X, k = refereed_filter(noisy, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
+    assert k == 8 and angular_error(X, V, F) < 0.5 * angular_error(noisy, V, F)

@@ -167,7 +167,9 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         over each face's footprint, :func:`imdnet.guided.face_guidance`) as a joint range term beside the
         bilateral one (:func:`imdnet.guided.guided_filter`); then the vertex update runs to convergence. The
         strength (range widths, iteration count) follows the noise level measured on the input
-        (:func:`imdnet.guided.estimate_noise`, :func:`imdnet.guided.strength`), or the ``strength`` given.
+        (:func:`imdnet.guided.estimate_noise`, :func:`imdnet.guided.strength`), or the ``strength`` given. A
+        result whose normals end farther from the network's field than the input's is refused and the filter
+        weakened (:func:`imdnet.guided.refereed_filter`; ``notes`` says so).
     ``"normals"``
         ``refine`` iterations of the normal-integration vertex update (:func:`fit_to_normals`) of every input
         vertex, **from its noisy position**, towards the field itself (the iteration count is the fidelity
@@ -263,7 +265,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     t = time.perf_counter()
     noise, params = None, None
     if transfer == "guided":
-        from imdnet.guided import estimate_noise, face_guidance, guided_filter
+        from imdnet.guided import estimate_noise, face_guidance, refereed_filter
         from imdnet.guided import strength as strength_for
         from imdnet.noise import vertex_normals
 
@@ -271,8 +273,12 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         b = noise if guided["strength"] == "auto" else guided["strength"]
         params = {**strength_for(b), **guided["overrides"]}
         G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
-        out_clean = guided_filter(Vn, Fc, G, **params, max_vertex_iters=refine)
-        params = {"b": float(b), **params}
+        out_clean, used = refereed_filter(Vn, Fc, G, **params, max_vertex_iters=refine)
+        if used != params["normal_iters"]:
+            notes.append(f"the filter set for b = {b:.3f} ({params['normal_iters']} normal iterations) moved the "
+                         f"normals away from the network's field; {used} iterations used (a coarse tessellation "
+                         "or fine detail reads as noise: check the result)")
+        params = {"b": float(b), **params, "normal_iters": used}
     elif transfer == "normals":
         out_clean = Vn.copy()
     else:

@@ -39,7 +39,8 @@ from imdnet.baselines._mesh import (
     vertex_update,
 )
 
-__all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "STRENGTH_TABLE",
+__all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
+           "STRENGTH_TABLE",
            "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
 #: The rule of :func:`strength`: rows ``(b, sigma_n, sigma_g, normal_iters)``, interpolated in ``b`` (clamped at
@@ -283,3 +284,45 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         S = sparse.csr_matrix((w, cols, ring.indptr), shape=ring.shape) @ N
         N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
     return vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
+
+
+def _mean_angle(V: np.ndarray, F: np.ndarray, G: np.ndarray) -> float:
+    """Mean angle (radians) between the face normals of ``(V, F)`` and ``G``."""
+    return float(np.arccos(np.clip(np.einsum("ij,ij->i", per_face_normals(V, F), G), -1.0, 1.0)).mean())
+
+
+def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, normal_iters: int,
+                    **params) -> tuple[np.ndarray, int]:
+    """:func:`guided_filter`, with the guidance as referee: a result farther from it than the input is refused.
+
+    If the filtered mesh's face normals are farther from ``G`` on average than the input's, the filter has
+    smoothed away more than the network's field allows (a coarse tessellation read as noise, or fine detail):
+    ``normal_iters`` is halved until they are not (at 0 the input's own normals are kept).
+
+    Parameters
+    ----------
+    V, F, G, normal_iters, **params
+        As for :func:`guided_filter`.
+
+    Returns
+    -------
+    V_denoised : (n, 3) float64 array
+    normal_iters : int
+        The iterations used (``normal_iters`` unless the referee refused it).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> from imdnet.noise import gaussian_normal_noise
+    >>> V, F = icosphere.icosphere(3)
+    >>> W = gaussian_normal_noise(V, F, 0.3, seed=0)
+    >>> X, k = refereed_filter(W, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=15)
+    >>> k  # the filter moved the normals towards the clean ones: accepted
+    15
+    """
+    X = guided_filter(V, F, G, normal_iters=normal_iters, **params)
+    limit = _mean_angle(np.asarray(V, dtype=np.float64), np.asarray(F), np.asarray(G, dtype=np.float64))
+    while normal_iters > 0 and _mean_angle(X, F, G) > limit:
+        normal_iters //= 2
+        X = guided_filter(V, F, G, normal_iters=normal_iters, **params)
+    return X, normal_iters
