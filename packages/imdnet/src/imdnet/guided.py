@@ -114,9 +114,11 @@ def face_guidance(S: np.ndarray, F: np.ndarray, r: int, normals: np.ndarray) -> 
 def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
     r"""The noise level ``b`` of a mesh, estimated from the mesh alone (σ = b · mean edge length).
 
-    Each vertex's offset from the mean of its neighbours, along its vertex normal, is measured against the
-    mean edge length (edges projected onto the tangent plane, so that the noise does not lengthen them); the
-    median over the vertices (robust to creases and corners) is mapped to ``b`` by a calibrated monotone curve.
+    Each vertex's offset from the mean of its neighbours along its vertex normal has a smooth part (the
+    surface's curvature, similar at neighbouring vertices) and the noise (independent from vertex to vertex);
+    the offset minus the mean offset of the neighbours keeps mostly the noise. Its median magnitude (robust to
+    creases and corners) over the mean edge length (edges projected onto the tangent plane, so that the noise does
+    not lengthen them) is mapped to ``b`` by a calibrated monotone curve (:func:`offset_ratio`).
 
     Parameters
     ----------
@@ -127,8 +129,8 @@ def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
     Returns
     -------
     b : float
-        ``>= 0``. On a clean, finely tessellated smooth mesh it is near 0; coarse tessellations of curved
-        surfaces read as some noise.
+        ``>= 0``. Near 0 on a clean, finely tessellated mesh; coarse tessellations of curved surfaces and detail at
+        the scale of the edges read as some noise.
 
     Examples
     --------
@@ -142,13 +144,14 @@ def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
 
 
 def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
-    """What :func:`estimate_noise` measures: the median offset of the vertices from their neighbours' mean along
-    their normals, over the mean tangential edge length (0 for a mesh without edges).
+    """What :func:`estimate_noise` measures: the median over the vertices of the offset from the neighbours' mean
+    along the vertex normal, minus the neighbours' mean of that offset, over the mean tangential edge length
+    (0 for a mesh without edges).
 
     Examples
     --------
     >>> import icosphere
-    >>> bool(offset_ratio(*icosphere.icosphere(4)) < 0.05)  # a clean sphere: its curvature only
+    >>> bool(offset_ratio(*icosphere.icosphere(4)) < 0.01)  # a clean sphere: its curvature cancels
     True
     """
     from imdnet.noise import vertex_normals
@@ -159,19 +162,20 @@ def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
     used = deg > 0
     if not used.any():
         return 0.0
+    inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=used)
     Nv = vertex_normals(V, F)
-    offset = V - np.divide(A @ V, deg[:, None], out=np.zeros_like(V), where=deg[:, None] > 0)
-    along = np.abs(np.einsum("ij,ij->i", offset, Nv))[used]
+    along = np.einsum("ij,ij->i", V - (A @ V) * inv[:, None], Nv)  # (n,) signed offset along the normal
+    noise = np.abs(along - (A @ along) * inv)[used]
     i, j = sparse.triu(A).nonzero()
     e = V[j] - V[i]
     nb = _unit_rows(Nv[i] + Nv[j])
     length = float(np.linalg.norm(e - np.einsum("ij,ij->i", e, nb)[:, None] * nb, axis=1).mean())
-    return float(np.median(along) / length) if length > 0 else 0.0
+    return float(np.median(noise) / length) if length > 0 else 0.0
 
 
-#: ``estimate_noise``'s curve: the median normal offset / tangential edge length (first row) of noisy copies
-#: at the noise levels of the second row (calibrated with ``bench/calibrate_guided.py``).
-_NOISE_CURVE = (np.array([0.0, 0.043, 0.078, 0.147, 0.213, 0.318, 0.395, 1.0]),
+#: ``estimate_noise``'s curve: :func:`offset_ratio` of noisy copies (first row) at the noise levels of the second
+#: row, the mean of two procedural CAD parts (``bench/calibrate_guided.py``); linear beyond the last point.
+_NOISE_CURVE = (np.array([0.0, 0.049, 0.094, 0.183, 0.2615, 0.396, 0.4965, 1.4]),
                 np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 2.0]))
 
 
@@ -297,7 +301,8 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, normal_iters
 
     If the filtered mesh's face normals are farther from ``G`` on average than the input's, the filter has
     smoothed away more than the network's field allows (a coarse tessellation read as noise, or fine detail):
-    ``normal_iters`` is halved until they are not (at 0 the input's own normals are kept).
+    of ``normal_iters`` halved, quartered, ... down to 0 (the input's own normals), the result closest to ``G``
+    is taken.
 
     Parameters
     ----------
@@ -322,7 +327,14 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, normal_iters
     """
     X = guided_filter(V, F, G, normal_iters=normal_iters, **params)
     limit = _mean_angle(np.asarray(V, dtype=np.float64), np.asarray(F), np.asarray(G, dtype=np.float64))
-    while normal_iters > 0 and _mean_angle(X, F, G) > limit:
-        normal_iters //= 2
-        X = guided_filter(V, F, G, normal_iters=normal_iters, **params)
-    return X, normal_iters
+    if _mean_angle(X, F, G) <= limit:
+        return X, normal_iters
+    best = (limit, 0, None)  # 0 iterations: the input's own normals
+    k = normal_iters // 2
+    while k > 0:
+        Y = guided_filter(V, F, G, normal_iters=k, **params)
+        best = min(best, (_mean_angle(Y, F, G), k, Y), key=lambda t: t[0])
+        k //= 2
+    if best[2] is None:
+        return guided_filter(V, F, G, normal_iters=0, **params), 0
+    return best[2], best[1]

@@ -198,7 +198,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     Every epoch writes ``out/last/`` (model + optimizer + ``state.json``, atomically, ``state.json`` last) and,
     when the validation loss improves, ``out/best.safetensors``. ``resume=True`` continues from
     ``out/last`` with the same data order and samples as an uninterrupted run (all randomness is derived
-    from ``(seed, epoch, index)``).
+    from ``(seed, epoch, index)``), after removing the temporary files that a killed run left in ``out``.
 
     Parameters
     ----------
@@ -225,6 +225,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     out = Path(cfg.out)
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
+        if resume:  # a run killed inside an atomic write leaves its temporary file (".NAME.XXXX.tmp") behind
+            for stale in out.rglob(".*.tmp"):
+                stale.unlink(missing_ok=True)
     by_name = {f.stem: f for f in files}
     train_ds = DenoisingSamples([by_name[n] for n in train_names], cfg.r, cfg.noise_levels, cfg.samples_per_shape,
                                 cfg.seed, cfg.rotate, param_source=cfg.param_source)
