@@ -98,6 +98,23 @@ def test_a_rerun_with_other_settings_is_refused(setup, first_run, tmp_path):
     assert res.exit_code == 2 and "another model" in res.stderr
 
 
+def test_imdnet_transfer_methods_use_the_model_like_imdnet(setup, tmp_path):
+    """--methods imdnet-normals alone loads the model, records it in the settings and is listed in the help."""
+    root, src, model = setup
+    args = ["bench", str(src / "blob0.ply"), "--noise", "0.1", "--methods", "imdnet-normals", "--out",
+            str(tmp_path / "o"), "--render-meshes", "0"]
+    res = runner.invoke(app, [*args, "--model", str(model)])
+    assert res.exit_code == 0, res.output
+    assert [r["method"] for r in _csv(tmp_path / "o" / "results.csv")] == ["imdnet-normals", "noisy"]
+    assert "| imdnet-normals |" in (tmp_path / "o" / "results.md").read_text()
+    other = tmp_path / "other.safetensors"
+    save_model(other, IMDNet(r=3, widths=(3, 5)))
+    res = runner.invoke(app, [*args, "--model", str(other)])
+    assert res.exit_code == 2 and "another model" in res.stderr
+    help_text = " ".join(runner.invoke(app, ["bench", "--help"], terminal_width=200).output.split())
+    assert "imdnet-normals" in help_text
+
+
 def test_close_levels_get_their_own_cells_and_a_run_folder_works_as_model(setup, tmp_path):
     root, src, model = setup
     run = tmp_path / "run"

@@ -31,6 +31,29 @@ def test_dataset_synth_kinds(tmp_path):
     assert not (tmp_path / "t").exists()
 
 
+def test_dataset_synth_vertices(tmp_path):
+    res = runner.invoke(app, ["dataset", "synth", "2", str(tmp_path / "s"), "--kinds", "cad", "--vertices", "800"])
+    assert res.exit_code == 0, res.output
+    manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
+    assert manifest["target_vertices"] == 800
+    for entry in manifest["shapes"]:
+        V, F = load_mesh(tmp_path / "s" / entry["file"])
+        assert len(V) == entry["n_vertices"] and 0.7 * 800 <= len(V) <= 1.3 * 800
+        assert len(V) - len(F) // 2 == 2
+    assert "--vertices" in " ".join(runner.invoke(app, ["dataset", "synth", "--help"], terminal_width=200)
+                                    .output.split())
+    for extra, message in ((["--vertices", "8e2"], "--vertices must be an integer"),
+                           (["--vertices", "50"], "--vertices must be in 100..200000 for kind 'cad'"),
+                           (["--vertices", "800", "--kinds", "cad,blob"], "kind 'blob'"),
+                           (["--vertices", "2000", "--kinds", "lowpoly"], "300..1500")):
+        res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "t"), *extra])
+        assert res.exit_code == 2 and message in res.stderr, res.output
+        assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.output
+        assert not (tmp_path / "t").exists()
+    res = runner.invoke(app, ["dataset", "synth", "3", str(tmp_path / "s"), "--kinds", "cad"])  # no mixing
+    assert res.exit_code == 2 and "vertex count 800" in res.stderr
+
+
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli")

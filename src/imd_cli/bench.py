@@ -42,7 +42,7 @@ def _mesh_job(job: dict) -> dict:
     import numpy as np
     import torch
 
-    from imdnet.benchmark import bench_mesh
+    from imdnet.benchmark import IMDNET_METHODS, bench_mesh
     from imdnet.checkpoint import load_model
     from imdnet.denoise import load_default_model
     from sphparam.io import atomic_write_bytes, load_mesh, save_mesh
@@ -53,7 +53,7 @@ def _mesh_job(job: dict) -> dict:
     try:
         V, F = load_mesh(job["path"])
         model = None
-        if "imdnet" in job["methods"] or job["r"] is None:
+        if any(m in IMDNET_METHODS for m in job["methods"]) or job["r"] is None:
             model, _ = load_model(job["model"]) if job["model"] else load_default_model()
 
         def done(b, method):
@@ -114,7 +114,8 @@ def _write_tables(out: Path, rows: list[dict], command: str) -> str:
     lines = [f"Mean over {n_meshes} meshes (`{command}`; only noisy copies scored by every method). E_θ in "
              "degrees; E_D relative to the bounding-box diagonal; *original*: the method's output in the mesh's "
              "own connectivity; *ico*: pushed through the noisy input's remesh operator (the paper's protocol); "
-             "seconds per mesh and noise level (imdnet's include the parametrization).", ""]
+             "seconds per mesh and noise level (the imdnet methods' include the parametrization; imdnet is "
+             "`imd denoise`'s default, the guided transfer).", ""]
     head = "| method | " + " | ".join(f"E_θ b={b:g}" for b in levels) + " | " + \
         " | ".join(f"E_D b={b:g}" for b in levels) + " | " + " | ".join(f"E_θ ico b={b:g}" for b in levels) + \
         " | seconds |"
@@ -182,11 +183,14 @@ def _render_grid(out: Path, meshes: list, b: float, methods: list) -> str | None
 def bench_command(
     data: list[Path] = typer.Argument(None, metavar="DATA...", help="Clean meshes or folders of them."),
     noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Comma-separated noise levels b."),
-    methods: str = typer.Option("imdnet,bnf,gnf,taubin", "--methods", help="Comma-separated: imdnet,bnf,gnf,"
-                                "taubin,laplacian."),
+    methods: str = typer.Option("imdnet,bnf,gnf,taubin", "--methods", help="Comma-separated: imdnet,"
+                                "imdnet-normals,imdnet-displacement,bnf,gnf,taubin,laplacian (imdnet: `imd "
+                                "denoise`'s default, the guided transfer; imdnet-normals / imdnet-displacement: "
+                                "the same pipeline with --transfer normals / displacement)."),
     seed: int = typer.Option(0, "--seed", help="Noise and parametrization seed."),
     out: Path = typer.Option(Path("bench_out"), "--out", help="Output folder (created; reruns resume)."),
-    model: Path = typer.Option(None, "--model", help="Model for imdnet (default: the shipped model)."),
+    model: Path = typer.Option(None, "--model", help="Model for the imdnet methods (default: the shipped "
+                               "model)."),
     r: int = typer.Option(None, "-r", help="Remeshing level (default: the model's)."),
     split: str = typer.Option("all", "--split", help="all|val|train: only the model's validation (or "
                               "training) shapes, matched by file name."),
@@ -202,12 +206,16 @@ def bench_command(
     ablation_r: int = typer.Option(4, "--ablation-r", help="Training-based ablations: icosphere level."),
     params: int = typer.Option(1_000_000, "--params", help="--ablation depth: parameter count of every depth."),
 ) -> None:
-    """Score IMD-Net and the classical baselines on noisy copies of DATA (results.csv, results.md, plots)."""
+    """Score IMD-Net and the classical baselines on noisy copies of DATA (results.csv, results.md, plots).
+
+    imdnet is `imd denoise`'s default (the guided transfer); imdnet-normals and imdnet-displacement score the
+    other transfers on the same noisy copies and parametrization.
+    """
     from rich.console import Console
 
     console = Console(stderr=True)
     with user_errors():
-        from imdnet.benchmark import METHODS
+        from imdnet.benchmark import IMDNET_METHODS, METHODS
         from imdnet.data.build import find_meshes
 
         if not data:
@@ -276,7 +284,8 @@ def bench_command(
             raise UserError(f"--render-noise {render_b:g} is not one of --noise {noise}")
         from imdnet.denoise import DEFAULT_MODEL
 
-        _check_settings(out, (model or DEFAULT_MODEL) if "imdnet" in chosen or r is None else None, r, seed, paths)
+        uses_model = any(m in IMDNET_METHODS for m in chosen)
+        _check_settings(out, (model or DEFAULT_MODEL) if uses_model or r is None else None, r, seed, paths)
         (out / "meshes").mkdir(exist_ok=True)
         threads = max(1, (os.cpu_count() or 1) // workers)
         jobs = [{"mesh": p.stem, "path": str(p), "levels": noise_levels, "methods": chosen, "seed": seed,

@@ -72,13 +72,31 @@ def synth_command(
     seed: int = typer.Option(0, "--seed"),
     kinds: str = typer.Option("cad,blob", "--kinds", help="Comma-separated kinds to cycle through: cad, blob, "
                               "limbed (body with thin limbs), lowpoly (CAD part, 300-1500 vertices)."),
+    vertices: str = typer.Option(None, "--vertices", metavar="<int>", help="Approximate vertex count of every shape "
+                                 "(default: drawn by the seed, cad 2000-20000): cad and limbed take 100-200000, "
+                                 "lowpoly 300-1500, blob none (use --kinds cad, say)."),
 ) -> None:
     """Generate N procedural shapes (closed genus 0), deterministically: CAD-like parts and smooth blobs by
-    default."""
+    default; --vertices sets their density (e.g. CAD parts at a chosen size for benchmarks)."""
     with user_errors():
-        from imdnet.shapes import synth_dataset
+        from imdnet.shapes import KINDS, synth_dataset, vertices_range
 
         if n < 1:
             raise ValueError(f"N must be >= 1, got {n}")
-        paths = synth_dataset(n, out, seed=seed, kinds=tuple(k for k in kinds.split(",") if k))
+        chosen = tuple(k for k in kinds.split(",") if k)
+        n_vertices = None
+        if vertices is not None:
+            try:
+                n_vertices = int(vertices.strip())
+            except ValueError:
+                raise ValueError(f"--vertices must be an integer, got {vertices!r}") from None
+            for kind in (k for k in dict.fromkeys(chosen) if k in KINDS):  # unknown kinds: synth_dataset says
+                rng = vertices_range(kind)
+                if rng is None:
+                    raise ValueError(f"--vertices: kind {kind!r} has no vertex count (icosphere connectivity); "
+                                     "leave it out of --kinds")
+                if not rng[0] <= n_vertices <= rng[1]:
+                    raise ValueError(f"--vertices must be in {rng[0]}..{rng[1]} for kind {kind!r}, "
+                                     f"got {n_vertices}")
+        paths = synth_dataset(n, out, seed=seed, kinds=chosen, n_vertices=n_vertices)
     typer.echo(f"{len(paths)} shapes in {out}")

@@ -56,6 +56,37 @@ def test_scores_are_the_metrics_of_the_right_meshes(cells):
         assert got["imdnet"].E_theta_ico == pytest.approx(got["noisy"].E_theta_ico, rel=1e-6)
 
 
+def test_imdnet_transfers_are_run_with_that_transfer_on_the_same_noisy_copy():
+    """"imdnet-normals" is ``run(..., transfer="normals")`` on the benchmark's noisy copy and parametrization;
+    "imdnet" is the default (guided) transfer; the icosphere scores are those of the same network output."""
+    from imdnet.benchmark import METHODS
+    from imdnet.denoise import run
+
+    assert METHODS[:3] == ("imdnet", "imdnet-normals", "imdnet-displacement")
+    V, F = blob(1, level=3)
+    model = IMDNet(r=2, widths=(2,))
+    outputs = {}
+    rows = bench_mesh("blob", V, F, (0.3,), ("imdnet", "imdnet-normals", "imdnet-displacement"), model=model,
+                      seed=0, outputs=outputs)
+    got = {r.method: r for r in rows}
+    assert list(got) == ["noisy", "imdnet", "imdnet-normals", "imdnet-displacement"]
+    Vv, Fv, _ = sphparam.validate_mesh(V, F, orient=True)
+    Vn = _normalised(Vv)
+    noisy = noisy_copy(Vn, Fv, 0.3, 0, "blob")
+    S = sphparam.parametrize(noisy, Fv, method=PARAMETRIZATION, seed=0)
+    for method, transfer in (("imdnet", "guided"), ("imdnet-normals", "normals")):
+        res = run(noisy, Fv, model, r=2, seed=0, parametrization=S, transfer=transfer)
+        np.testing.assert_allclose(outputs[(0.3, method)], res.vertices, rtol=0, atol=1e-12)
+        assert got[method].E_theta == pytest.approx(angular_error(res.vertices, Vn, Fv), rel=1e-9)
+    assert not np.allclose(outputs[(0.3, "imdnet-normals")], outputs[(0.3, "imdnet")])
+    assert got["imdnet-normals"].E_theta != got["imdnet"].E_theta
+    for method in ("imdnet-normals", "imdnet-displacement"):
+        assert got[method].E_theta_ico == pytest.approx(got["imdnet"].E_theta_ico, rel=1e-9)
+        assert got[method].seconds > 0
+    assert [t["method"] for t in summarize(rows[::-1])] == ["noisy", "imdnet", "imdnet-normals",
+                                                            "imdnet-displacement"]
+
+
 def test_noise_grows_with_b_and_does_not_depend_on_the_other_cells(cells):
     V, F, model, rows = cells
     noisy = {r.b: r.E_theta for r in rows if r.method == "noisy"}

@@ -15,6 +15,7 @@ from imdnet.shapes import (
     KINDS,
     LOWPOLY_VERTEX_RANGE,
     MIN_ANGLE,
+    N_VERTICES_RANGE,
     blob_shape,
     cad_shape,
     example_part,
@@ -25,6 +26,7 @@ from imdnet.shapes import (
     ply_bytes,
     synth_dataset,
     triangle_angles,
+    vertices_range,
 )
 from imdnet.shapes.csg import _finish
 from imdnet.shapes.dataset import _generate
@@ -222,6 +224,36 @@ def test_synth_dataset_resumable(tmp_path):
     m = trimesh.load(paths[0], process=False)
     V, F = gen("cad", manifest["shapes"][0]["seed"])
     assert np.array_equal(np.asarray(m.vertices), V) and np.array_equal(np.asarray(m.faces), F)
+
+
+def test_synth_dataset_vertex_count_reaches_the_generators_and_is_checked(tmp_path):
+    calls = []
+
+    def gen(kind, s, n_vertices=None):
+        calls.append((kind, n_vertices))
+        return blob_shape(s, level=1)
+
+    synth_dataset(2, tmp_path / "a", seed=3, kinds=("cad", "limbed"), n_vertices=800, generate=gen)
+    assert calls == [("cad", 800), ("limbed", 800)]
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert manifest["target_vertices"] == 800
+    synth_dataset(2, tmp_path / "a", seed=3, kinds=("cad", "limbed"), n_vertices=800, generate=gen)
+    assert len(calls) == 2  # resumed: nothing regenerated
+    with pytest.raises(ValueError, match="vertex count 800, not no vertex count"):
+        synth_dataset(3, tmp_path / "a", seed=3, kinds=("cad", "limbed"), generate=gen)
+    synth_dataset(1, tmp_path / "b", seed=3, generate=gen)  # no vertex count: called as before, no new key
+    assert calls[-1] == ("cad", None) and "target_vertices" not in json.loads((tmp_path / "b" / "manifest.json")
+                                                                              .read_text())
+    with pytest.raises(ValueError, match="with no vertex count, not vertex count 800"):
+        synth_dataset(1, tmp_path / "b", seed=3, kinds=("cad",), n_vertices=800, generate=gen)
+    for kinds, n_vertices, match in ((("cad", "blob"), 800, "'blob' cannot take"), (("cad",), 50, "'cad'"),
+                                     (("lowpoly",), 2000, "'lowpoly': 300..1500"), (("cad",), 800.5, "integer"),
+                                     (("cad",), True, "integer")):
+        with pytest.raises(ValueError, match=match):
+            synth_dataset(1, tmp_path / "c", kinds=kinds, n_vertices=n_vertices, generate=gen)
+    assert not (tmp_path / "c").exists() and len(calls) == 3
+    assert vertices_range("cad") == vertices_range("limbed") == N_VERTICES_RANGE
+    assert vertices_range("lowpoly") == LOWPOLY_VERTEX_RANGE and vertices_range("blob") is None
 
 
 def test_ply_bytes_roundtrip(tmp_path):

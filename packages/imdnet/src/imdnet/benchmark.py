@@ -9,6 +9,12 @@ For a clean mesh and a noise level b the noisy copy is made once (Gaussian noise
 - on the **remeshing** (the paper's protocol): its output pushed through the *same* remesh operator as the
   noisy input (the network's icosphere output for IMD-Net), against the clean mesh pushed through it too.
 
+IMD-Net is scored once per transfer back to the original connectivity (:data:`imdnet.denoise.TRANSFERS`):
+``"imdnet"`` is ``imd denoise``'s default (the guided transfer), ``"imdnet-normals"`` and
+``"imdnet-displacement"`` the other two. All of them share the noisy copy's parametrization; their *ico*
+scores are those of the same network output (they differ only in the original connectivity), and their
+seconds include the parametrization.
+
 Meshes are centred and scaled to a bounding-box diagonal of 1 first, so E_D is relative to the diagonal.
 The pseudo-method ``"noisy"`` (the input itself) is always scored: it is the row every method must beat.
 """
@@ -21,10 +27,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["METHODS", "CellResult", "bench_mesh", "noisy_copy", "summarize"]
+__all__ = ["METHODS", "IMDNET_METHODS", "CellResult", "bench_mesh", "noisy_copy", "summarize"]
+
+#: The IMD-Net methods and the transfer of :func:`imdnet.denoise.run` each uses: ``"imdnet"`` is
+#: ``imd denoise``'s default (the guided transfer).
+IMDNET_METHODS = {"imdnet": "guided", "imdnet-normals": "normals", "imdnet-displacement": "displacement"}
 
 #: Method names ``bench_mesh`` understands (``"noisy"`` is always added).
-METHODS = ("imdnet", "bnf", "gnf", "taubin", "laplacian")
+METHODS = ("imdnet", "imdnet-normals", "imdnet-displacement", "bnf", "gnf", "taubin", "laplacian")
 
 
 @dataclass
@@ -117,9 +127,11 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
     levels : sequence of float
         Noise levels b.
     methods : sequence of str
-        Names from :data:`METHODS`; ``"noisy"`` is scored in any case.
+        Names from :data:`METHODS`; ``"noisy"`` is scored in any case. ``"imdnet"`` is ``imd denoise``'s
+        default (the guided transfer); ``"imdnet-normals"`` / ``"imdnet-displacement"`` run the same pipeline
+        with ``transfer="normals"`` / ``"displacement"`` (:data:`IMDNET_METHODS`).
     model : IMDNet, optional
-        For ``"imdnet"``; defaults to the shipped model.
+        For the ``"imdnet*"`` methods; defaults to the shipped model.
     r : int, optional
         Remeshing level of the paper-protocol scores (default: the model's).
     seed : int
@@ -156,14 +168,14 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
     skip = skip or (lambda b, method: False)
     V, F, _ = sphparam.validate_mesh(np.asarray(V), np.asarray(F), orient=True)
     V = _normalised(V)
-    if "imdnet" in methods or r is None:
+    if any(m in IMDNET_METHODS for m in methods) or r is None:
         if model is None:
             from imdnet.denoise import load_default_model
 
             model, _ = load_default_model()
         r = model.r if r is None else int(r)
     baselines = {}
-    if any(m not in ("noisy", "imdnet") for m in methods):
+    if any(m != "noisy" and m not in IMDNET_METHODS for m in methods):
         from imdnet.baselines import BASELINES
 
         baselines = BASELINES
@@ -184,15 +196,15 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
             t = time.perf_counter()
             if method == "noisy":
                 out, ico = noisy, rm.vertices
-            elif method == "imdnet":
+            elif method in IMDNET_METHODS:
                 from imdnet.denoise import run
 
-                res = run(noisy, F, model, r=r, seed=seed, parametrization=S)
+                res = run(noisy, F, model, r=r, seed=seed, parametrization=S, transfer=IMDNET_METHODS[method])
                 out, ico = res.vertices, res.icosphere_vertices
             else:
                 out = baselines[method](noisy, F)
                 ico = rm.apply(out)
-            seconds = time.perf_counter() - t + (t_param if method == "imdnet" else 0.0)
+            seconds = time.perf_counter() - t + (t_param if method in IMDNET_METHODS else 0.0)
             if outputs is not None:
                 outputs[(b, method)] = out
             rows.append(CellResult(mesh=name, vertices=len(V), b=b, seed=int(seed), method=method,

@@ -209,7 +209,7 @@ def strength(b: float) -> dict:
 
 
 def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float, sigma_g: float,
-                  normal_iters: int, vertex_tol: float = VERTEX_TOL,
+                  normal_iters: int, sigma_n_end: float | None = None, vertex_tol: float = VERTEX_TOL,
                   max_vertex_iters: int = MAX_VERTEX_ITERS) -> np.ndarray:
     r"""Filter the mesh's face normals with a guidance field, then move the vertices to them.
 
@@ -220,7 +220,9 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
               e^{-\|c_i - c_j\|^2 / 2\sigma_c^2}\, e^{-\|g_i - g_j\|^2 / 2\sigma_g^2}\,
               e^{-\|n_i - n_j\|^2 / 2\sigma_n^2}\, n_j\Big)
 
-    with :math:`\sigma_c` the mean centroid distance of edge-adjacent faces. The guidance term only *separates*
+    with :math:`\sigma_c` the mean centroid distance of edge-adjacent faces and :math:`\sigma_n` narrowing
+    geometrically from ``sigma_n`` at the first iteration to ``sigma_n_end`` at the last (wide first, to remove
+    the noise; narrow last, so that creases sharpen instead of rounding off). The guidance term only *separates*
     neighbours (where the field sees a crease that the noisy normals hide); it never pulls the result towards
     the field, so where the field is wrong or smooths a crease over, the bilateral term on the current normals
     still keeps the pieces apart. A constant guidance gives the bilateral normal filter (with the central
@@ -236,6 +238,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         Unit guidance normals, one per face (e.g. :func:`face_guidance`).
     sigma_n, sigma_g : float
         Range widths on the current normals and on the guidance, ``> 0`` (``inf`` switches a term off).
+    sigma_n_end : float, optional
+        The range width on the normals at the last iteration (default: ``sigma_n``, constant).
     normal_iters : int
         Normal filtering iterations, ``>= 0``.
     vertex_tol : float
@@ -269,6 +273,12 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         raise ValueError("G must be finite")
     sigma_n = np.inf if sigma_n == np.inf else check_positive(sigma_n, "sigma_n")
     sigma_g = np.inf if sigma_g == np.inf else check_positive(sigma_g, "sigma_g")
+    if sigma_n_end is None:
+        sigma_n_end = sigma_n
+    elif sigma_n_end != np.inf:
+        sigma_n_end = check_positive(sigma_n_end, "sigma_n_end")
+    if (sigma_n == np.inf) != (sigma_n_end == np.inf):
+        raise ValueError(f"sigma_n and sigma_n_end must both be finite or both inf, got {sigma_n}, {sigma_n_end}")
     normal_iters = check_iterations(normal_iters, "normal_iters")
     vertex_tol = check_positive(vertex_tol, "vertex_tol")
     max_vertex_iters = check_iterations(max_vertex_iters, "max_vertex_iters")
@@ -283,9 +293,16 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices
     fixed = 0.5 * doublearea(X, F)[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2)
     fixed *= np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
-    for _ in range(normal_iters):
-        w = fixed * np.exp(-0.5 * np.sum((N[rows] - N[cols]) ** 2, axis=1) / sigma_n**2)
-        S = sparse.csr_matrix((w, cols, ring.indptr), shape=ring.shape) @ N
+    W = sparse.csr_matrix((fixed.copy(), cols, ring.indptr), shape=ring.shape)
+    counts = np.diff(ring.indptr)
+    for t in range(normal_iters):
+        width = sigma_n if sigma_n == np.inf else sigma_n * (sigma_n_end / sigma_n) ** (t / max(normal_iters - 1, 1))
+        if width != np.inf:  # |n_i - n_j|² = 2 - 2 n_i·n_j for unit normals, summed per coordinate (fast gathers)
+            dot = np.zeros(len(cols))
+            for c in np.ascontiguousarray(N.T):
+                dot += np.repeat(c, counts) * c[cols]
+            W.data = fixed * np.exp((dot - 1.0) / width**2)
+        S = W @ N
         N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
     return vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
 

@@ -7,8 +7,8 @@ Outputs are deterministic by seed.
 
 from .blobs import blob_shape
 from .catalog import FANDISK_PLANES, example_part, fandisk_like
-from .csg import MIN_ANGLE, VERTEX_RANGE, cad_shape
-from .dataset import DEFAULT_KINDS, KINDS, LOWPOLY_VERTEX_RANGE, ply_bytes, shape_seed, synth_dataset
+from .csg import MIN_ANGLE, N_VERTICES_RANGE, VERTEX_RANGE, cad_shape
+from .dataset import DEFAULT_KINDS, KINDS, LOWPOLY_VERTEX_RANGE, ply_bytes, shape_seed, synth_dataset, vertices_range
 from .limbed import LIMBED_VERTEX_RANGE, limbed_shape
 from .quality import triangle_angles
 from .remesh import feature_edges, isotropic_remesh
@@ -20,6 +20,7 @@ __all__ = [
     "LIMBED_VERTEX_RANGE",
     "LOWPOLY_VERTEX_RANGE",
     "MIN_ANGLE",
+    "N_VERTICES_RANGE",
     "VERTEX_RANGE",
     "blob_shape",
     "cad_shape",
@@ -32,4 +33,5 @@ __all__ = [
     "shape_seed",
     "synth_dataset",
     "triangle_angles",
+    "vertices_range",
 ]

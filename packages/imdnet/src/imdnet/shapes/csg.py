@@ -27,13 +27,16 @@ from ._primitives import _build_ops, _edge_for, _normalize, _to_arrays
 from .quality import triangle_angles
 from .remesh import isotropic_remesh
 
-__all__ = ["cad_shape", "MIN_ANGLE", "VERTEX_RANGE"]
+__all__ = ["cad_shape", "MIN_ANGLE", "VERTEX_RANGE", "N_VERTICES_RANGE"]
 
 #: Remeshed candidates whose smallest triangle angle (degrees) is below this are rejected.
 MIN_ANGLE = 12.0
 
 #: Range of vertex counts drawn (log-uniformly) when neither ``n_vertices`` nor ``target_edge`` is given.
 VERTEX_RANGE = (2000, 20000)
+
+#: Allowed range (inclusive) of an explicit ``n_vertices`` of :func:`cad_shape` and :func:`limbed_shape`.
+N_VERTICES_RANGE = (100, 200_000)
 
 
 def _draw_part(rng: np.random.Generator) -> list:
@@ -117,8 +120,9 @@ def _check_density(target_edge, n_vertices):
         raise ValueError("give at most one of target_edge and n_vertices")
     if target_edge is not None and not (np.isfinite(target_edge) and 0.003 <= target_edge <= 0.2):
         raise ValueError(f"target_edge must be in [0.003, 0.2] (bbox diagonal is 1), got {target_edge}")
-    if n_vertices is not None and (int(n_vertices) != n_vertices or not 100 <= n_vertices <= 200_000):
-        raise ValueError(f"n_vertices must be an integer in [100, 200000], got {n_vertices}")
+    lo, hi = N_VERTICES_RANGE
+    if n_vertices is not None and (int(n_vertices) != n_vertices or not lo <= n_vertices <= hi):
+        raise ValueError(f"n_vertices must be an integer in [{lo}, {hi}], got {n_vertices}")
 
 
 def cad_shape(seed: int, *, target_edge: float | None = None, n_vertices: int | None = None,
