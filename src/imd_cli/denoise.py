@@ -109,7 +109,9 @@ def denoise_command(
                  "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
         if res.transfer == "guided":
             stats["noise_estimate"] = res.noise_estimate
-            stats["filter"] = res.filter
+            # JSON has no inf / nan: an infinite width (that term off) or no residual is written as null
+            stats["filter"] = {k: v if not isinstance(v, float) or np.isfinite(v) else None
+                               for k, v in res.filter.items()}
         if repaired is not None:
             stats["repair_notes"] = repaired.notes
         if Vgt is not None:
@@ -139,7 +141,8 @@ def denoise_command(
     if connectivity == "original" and res.transfer == "guided":
         p = res.filter
         how = (f"original, guided transfer: noise b ≈ {res.noise_estimate:.3f}, filtered for b = {p['b']:.3f} "
-               f"(σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, {p['normal_iters']} normal iterations, "
+               f"(σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, {p['normal_iters']} of at most "
+               f"{p['normal_iters_max']} normal iterations, "
                f"≤ {res.refine} vertex iterations)")
     line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
     if Vgt is not None:

@@ -15,7 +15,15 @@ from imdnet.baselines._mesh import (
     vertex_update,
 )
 from imdnet.baselines.bilateral import _bnf_step
-from imdnet.guided import STRENGTH_TABLE, estimate_noise, face_guidance, guided_filter, refereed_filter, strength
+from imdnet.guided import (
+    CHECKPOINTS,
+    STRENGTH_TABLE,
+    estimate_noise,
+    face_guidance,
+    guided_filter,
+    refereed_filter,
+    strength,
+)
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
 from imdnet.shapes import blob_shape, cad_shape
@@ -32,13 +40,13 @@ def part():
 def test_with_the_clean_normals_as_guidance_the_filter_halves_bnf(part, b):
     V, F = part
     noisy = gaussian_normal_noise(V, F, b, seed=1)
-    oracle = guided_filter(noisy, F, per_face_normals(V, F), sigma_n=np.inf, sigma_g=0.2, normal_iters=30)
+    oracle = guided_filter(noisy, F, per_face_normals(V, F), sigma_n=np.inf, sigma_g=0.2, normal_iters=30).vertices
     e_bnf = angular_error(bilateral_normal_filter(noisy, F), V, F)
     # measured (2570 vertices): b=0.3 1.43° vs BNF 3.31°, b=0.5 2.38° vs 8.91°
     assert angular_error(oracle, V, F) <= 0.5 * e_bnf
 
 
-def _slow_bilateral_step(N, V, F, sigma_n):
+def _slow_bilateral_step(N, V, F, sigma_n, G=None, sigma_g=np.inf):
     """One bilateral normal step over the vertex ring including the face itself, written as plain loops."""
     C, A = face_centroids(V, F), 0.5 * doublearea(V, F)
     sigma_c = mean_adjacent_distance(C, face_adjacency(F, len(V), "edge"))
@@ -48,6 +56,8 @@ def _slow_bilateral_step(N, V, F, sigma_n):
             if j == i or set(F[i]) & set(F[j]):
                 w = A[j] * np.exp(-np.sum((C[i] - C[j]) ** 2) / (2 * sigma_c**2)) \
                     * np.exp(-np.sum((N[i] - N[j]) ** 2) / (2 * sigma_n**2))
+                if G is not None:
+                    w *= np.exp(-np.sum((G[i] - G[j]) ** 2) / (2 * sigma_g**2))
                 out[i] += w * N[j]
         out[i] /= np.linalg.norm(out[i])
     return out
@@ -75,13 +85,48 @@ def test_a_constant_guidance_gives_the_bilateral_filter():
         np.testing.assert_allclose(N, ref, atol=1e-12)
         G = np.tile([0.0, 0.0, 1.0], (len(F), 1))
         X = guided_filter(noisy, F, G, sigma_n=0.35, sigma_g=0.3, normal_iters=k, max_vertex_iters=10,
-                          vertex_tol=1e-300)
+                          vertex_tol=1e-300).vertices
         np.testing.assert_allclose(X, vertex_update(noisy, F, ref, 10), atol=1e-12)
     # guidance equal to the noisy normals and an infinitely wide bilateral term: one step is the same filter
     X = guided_filter(noisy, F, N0, sigma_n=np.inf, sigma_g=0.35, normal_iters=1, max_vertex_iters=10,
-                      vertex_tol=1e-300)
+                      vertex_tol=1e-300).vertices
     np.testing.assert_allclose(X, vertex_update(noisy, F, _slow_bilateral_step(N0, noisy, F, 0.35), 10),
                                atol=1e-12)
+
+
+def test_the_narrowing_schedule_and_the_guidance_term_match_the_slow_reference():
+    V, F = blob(2, level=2)
+    noisy = gaussian_normal_noise(V, F, 0.3, seed=1)
+    G = per_face_normals(gaussian_normal_noise(V, F, 0.1, seed=2), F)  # some other field
+    ref = per_face_normals(noisy, F)
+    for t in range(4):  # widths 0.6, 0.48, 0.384, then the floor 0.35
+        ref = _slow_bilateral_step(ref, noisy, F, max(0.35, 0.6 * 0.8**t), G, 0.3)
+    X = guided_filter(noisy, F, G, sigma_n=0.6, decay=0.8, sigma_n_min=0.35, sigma_g=0.3, normal_iters=4,
+                      max_vertex_iters=10, vertex_tol=1e-300).vertices
+    np.testing.assert_allclose(X, vertex_update(noisy, F, ref, 10), atol=1e-12)
+
+
+def test_the_stopping_rule_ends_at_the_first_checkpoint_past_the_noise(part):
+    V, F = part
+    noisy = gaussian_normal_noise(V, F, 0.2, seed=5)
+    G = per_face_normals(V, F)
+    params = {"sigma_n": 0.5, "sigma_g": np.inf, "decay": 1.0}
+    out = guided_filter(noisy, F, G, **params, normal_iters=500, noise=0.2, stop=0.9)
+    assert out.normal_iters in CHECKPOINTS and out.residual >= 0.9
+    before = CHECKPOINTS[CHECKPOINTS.index(out.normal_iters) - 1]
+    earlier = guided_filter(noisy, F, G, **params, normal_iters=before)
+    np.testing.assert_array_equal(guided_filter(noisy, F, G, **params, normal_iters=out.normal_iters).vertices,
+                                  out.vertices)
+    # the residual of the previous checkpoint was below the ratio (measured here without the rule)
+    from imdnet.noise import vertex_normals
+
+    E = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
+    sigma = 0.2 * np.linalg.norm(noisy[E[:, 0]] - noisy[E[:, 1]], axis=1).mean()
+    r = np.sqrt(np.mean(np.einsum("ij,ij->i", earlier.vertices - noisy, vertex_normals(noisy, F)) ** 2)) / sigma
+    assert r < 0.9 <= out.residual
+    assert np.isnan(earlier.residual)  # no noise given: no residual
+    with pytest.raises(ValueError, match="noise and stop must be given together"):
+        guided_filter(noisy, F, G, **params, normal_iters=3, noise=0.2)
 
 
 @pytest.mark.parametrize("b", [0.1, 0.2, 0.5])
@@ -100,12 +145,13 @@ def test_the_noise_estimate_of_a_fine_clean_sphere_is_near_zero():
     assert estimate_noise(W, F) == pytest.approx(estimate_noise(3.5 * W + 7.0, F), rel=1e-9)
 
 
-def test_strength_interpolates_the_table_and_grows_with_the_noise():
+def test_strength_interpolates_the_table():
     for row in STRENGTH_TABLE:
         p = strength(float(row[0]))
-        assert (p["sigma_n"], p["sigma_g"], p["normal_iters"]) == (row[1], row[2], int(row[3]))
-    iters = [strength(b)["normal_iters"] for b in np.linspace(0, 2, 41)]
-    assert iters == sorted(iters)
+        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["normal_iters"]) == (row[1], row[2], row[3], int(row[4]))
+    mid = strength(float(STRENGTH_TABLE[:2, 0].mean()))  # half way between the first two rows
+    assert mid["sigma_n"] == pytest.approx(STRENGTH_TABLE[:2, 1].mean())
+    assert mid["decay"] == pytest.approx(STRENGTH_TABLE[:2, 2].mean())
     assert strength(0.0) == strength(float(STRENGTH_TABLE[0, 0]))  # clamped at both ends
     assert strength(5.0) == strength(float(STRENGTH_TABLE[-1, 0]))
 
@@ -126,8 +172,8 @@ def test_guided_filter_is_deterministic_and_leaves_its_inputs(part):
     noisy = gaussian_normal_noise(V, F, 0.2, seed=3)
     G = per_face_normals(V, F)
     keep = noisy.copy(), G.copy()
-    a = guided_filter(noisy, F, G, **strength(0.2))
-    b = guided_filter(noisy, F, G, **strength(0.2))
+    a = guided_filter(noisy, F, G, **strength(0.2), noise=0.2, stop=0.9).vertices
+    b = guided_filter(noisy, F, G, **strength(0.2), noise=0.2, stop=0.9).vertices
     assert np.array_equal(a, b)
     assert np.array_equal(noisy, keep[0]) and np.array_equal(G, keep[1])
 
@@ -139,6 +185,10 @@ def test_guided_filter_is_deterministic_and_leaves_its_inputs(part):
     ({"normal_iters": -1}, "normal_iters must be >= 0"),
     ({"vertex_tol": 0.0}, "vertex_tol must be finite and > 0"),
     ({"max_vertex_iters": -2}, "max_vertex_iters must be >= 0"),
+    ({"decay": 1.5}, r"decay must be in \(0, 1\]"),
+    ({"decay": 0.0}, "decay must be finite and > 0"),
+    ({"sigma_n_min": -1.0}, "sigma_n_min must be finite and > 0"),
+    ({"noise": 0.2, "stop": 0.0}, "stop must be finite and > 0"),
 ])
 def test_guided_filter_rejects_bad_parameters(kwargs, message):
     V, F = icosphere.icosphere(1)
@@ -169,10 +219,11 @@ def test_the_referee_refuses_a_filter_that_moves_away_from_the_guidance():
     V, F = blob(2, level=3)
     noisy = gaussian_normal_noise(V, F, 0.2, seed=4)
     # guidance = the input's own normals: any filtering moves away from it, so it is refused down to 0 iterations
-    X, k = refereed_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
-    assert k == 0
-    np.testing.assert_allclose(X, guided_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf,
-                                                normal_iters=0), atol=0)
+    out = refereed_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
+    assert out.normal_iters == 0 and out.refused
+    np.testing.assert_allclose(out.vertices, guided_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5,
+                                                           sigma_g=np.inf, normal_iters=0).vertices, atol=0)
     # the clean normals as guidance: accepted as asked
-    X, k = refereed_filter(noisy, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
-    assert k == 8 and angular_error(X, V, F) < 0.5 * angular_error(noisy, V, F)
+    out = refereed_filter(noisy, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
+    assert out.normal_iters == 8 and not out.refused
+    assert angular_error(out.vertices, V, F) < 0.5 * angular_error(noisy, V, F)

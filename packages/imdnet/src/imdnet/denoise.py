@@ -73,8 +73,10 @@ class DenoiseResult:
     noise_estimate : float or None
         With "guided": the noise level b measured on the input (:func:`imdnet.guided.estimate_noise`).
     filter : dict or None
-        With "guided": the filter parameters used (``sigma_n``, ``sigma_g``, ``normal_iters``, and ``b``, the
-        noise level they were chosen for).
+        With "guided": the filter parameters (:func:`imdnet.guided.strength`'s for ``b``, the noise level they
+        were chosen for, and the overrides), ``normal_iters_max``, the normal iterations done (``normal_iters``,
+        fewer when the stopping rule or the referee ended the filter) and ``residual`` (the vertices' RMS
+        displacement along the normals / the estimated noise).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
     """
@@ -265,7 +267,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     t = time.perf_counter()
     noise, params = None, None
     if transfer == "guided":
-        from imdnet.guided import estimate_noise, face_guidance, refereed_filter
+        from imdnet.guided import STOP, estimate_noise, face_guidance, refereed_filter
         from imdnet.guided import strength as strength_for
         from imdnet.noise import vertex_normals
 
@@ -273,12 +275,18 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         b = noise if guided["strength"] == "auto" else guided["strength"]
         params = {**strength_for(b), **guided["overrides"]}
         G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
-        out_clean, used = refereed_filter(Vn, Fc, G, **params, max_vertex_iters=refine)
-        if used != params["normal_iters"]:
-            notes.append(f"the filter set for b = {b:.3f} ({params['normal_iters']} normal iterations) moved the "
-                         f"normals away from the network's field; {used} iterations used (a coarse tessellation "
-                         "or fine detail reads as noise: check the result)")
-        params = {"b": float(b), **params, "normal_iters": used}
+        stop = {"noise": b, "stop": STOP} if b > 0 else {}
+        filtered = refereed_filter(Vn, Fc, G, **params, **stop, max_vertex_iters=refine)
+        out_clean = filtered.vertices
+        if filtered.refused:
+            notes.append(f"the filter set for b = {b:.3f} moved the normals away from the network's field; "
+                         f"{filtered.normal_iters} normal iterations kept (a coarse tessellation or fine detail "
+                         "reads as noise: check the result)")
+        elif filtered.residual > 1.5 * STOP:
+            notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
+                         "check the result")
+        params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],
+                  "normal_iters": filtered.normal_iters, "residual": filtered.residual}
     elif transfer == "normals":
         out_clean = Vn.copy()
     else:

@@ -16,12 +16,14 @@ Examples
 >>> b = estimate_noise(W, F)
 >>> bool(0.2 < b < 0.4)
 True
->>> X = guided_filter(W, F, per_face_normals(V, F), **strength(b))  # the clean normals as the guidance
->>> bool(angular_error(X, V, F) < 0.2 * angular_error(W, V, F))
+>>> out = guided_filter(W, F, per_face_normals(V, F), **strength(b), noise=b, stop=STOP)  # clean normals as guidance
+>>> bool(angular_error(out.vertices, V, F) < 0.2 * angular_error(W, V, F))
 True
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from scipy import sparse
@@ -40,22 +42,23 @@ from imdnet.baselines._mesh import (
 )
 
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
-           "STRENGTH_TABLE",
-           "VERTEX_TOL", "MAX_VERTEX_ITERS"]
+           "Filtered", "STRENGTH_TABLE", "STOP", "CHECKPOINTS", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
-#: The rule of :func:`strength`: rows ``(b, sigma_n, sigma_g, normal_iters)``, interpolated in ``b`` (clamped at
-#: both ends; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance fades out where it is ``inf``). Calibrated
-#: with ``bench/calibrate_guided.py`` on the default model's *training* shapes (shared meshes and procedural CAD
-#: parts, noisy copies at b = 0.05 ... 0.7), never on its validation shapes: the network's field separates
-#: neighbours usefully at low noise only, where it is closer to the surface than the noisy normals are.
+#: The rule of :func:`strength`: rows ``(b, sigma_n, decay, sigma_g, normal_iters)``, interpolated in ``b``
+#: (clamped at both ends; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance fades out where it is ``inf``),
+#: with the stopping rule at :data:`STOP`. Calibrated with ``bench/calibrate_guided.py`` on the default model's
+#: *training* shapes (4 shared meshes and 6 procedural CAD parts, noisy copies at b = 0.1, 0.2, 0.5), never on
+#: its validation shapes.
 STRENGTH_TABLE = np.array([
-    [0.05, 0.5, 0.25, 4],
-    [0.10, 0.5, 0.25, 8],
-    [0.20, 0.5, 0.40, 15],
-    [0.30, 0.5, np.inf, 15],
-    [0.50, 0.5, np.inf, 40],
-    [0.70, 0.5, np.inf, 40],
+    [0.1, 0.7, 0.90, 0.25, 64],
+    [0.2, 0.5, 0.95, np.inf, 64],
+    [0.5, 0.7, 0.95, np.inf, 32],
 ])
+#: The stopping rule of :func:`guided_filter` used by :func:`imdnet.denoise.run`: the filter ends once the
+#: vertices moved this fraction of the estimated noise (RMS along the normals).
+STOP = 0.95
+#: The narrowest range width on the normals in :func:`guided_filter`'s schedule.
+SIGMA_N_MIN = 0.3
 #: The vertex update stops when no vertex moves more than this fraction of the mean edge length ...
 VERTEX_TOL = 1e-4
 #: ... or after this many iterations.
@@ -190,12 +193,13 @@ def strength(b: float) -> dict:
     Returns
     -------
     params : dict
-        ``sigma_n``, ``sigma_g`` (floats) and ``normal_iters`` (int): keyword arguments of :func:`guided_filter`.
+        ``sigma_n``, ``decay``, ``sigma_g`` (floats) and ``normal_iters`` (int): keyword arguments of
+        :func:`guided_filter`.
 
     Examples
     --------
-    >>> strength(0.1)
-    {'sigma_n': 0.5, 'sigma_g': 0.25, 'normal_iters': 8}
+    >>> sorted(strength(0.1))
+    ['decay', 'normal_iters', 'sigma_g', 'sigma_n']
     >>> strength(0.5)["sigma_g"]  # the guidance is off at high noise
     inf
     """
@@ -203,31 +207,53 @@ def strength(b: float) -> dict:
             or b < 0:
         raise ValueError(f"b must be a finite number >= 0, got {b!r}")
     T = STRENGTH_TABLE
-    weight = float(np.interp(b, T[:, 0], 1.0 / T[:, 2] ** 2))  # 1 / sigma_g², 0 where the guidance is off
-    return {"sigma_n": float(np.interp(b, T[:, 0], T[:, 1])), "sigma_g": float(1.0 / np.sqrt(weight)) if weight > 0
-            else np.inf, "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 3]))))}
+    weight = float(np.interp(b, T[:, 0], 1.0 / T[:, 3] ** 2))  # 1 / sigma_g², 0 where the guidance is off
+    return {"sigma_n": float(np.interp(b, T[:, 0], T[:, 1])), "decay": float(np.interp(b, T[:, 0], T[:, 2])),
+            "sigma_g": float(1.0 / np.sqrt(weight)) if weight > 0 else np.inf,
+            "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 4]))))}
+
+
+#: Iterations after which :func:`guided_filter` checks its stopping rule (and always after the last).
+CHECKPOINTS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+
+
+class Filtered(NamedTuple):
+    """What :func:`guided_filter` returns."""
+
+    vertices: np.ndarray  #: (n, 3) float64 array, the denoised positions in the input's vertex order
+    normal_iters: int  #: the normal iterations done (fewer than asked when the stopping rule ended the filter)
+    residual: float  #: RMS displacement along the input's vertex normals / the noise σ (nan without ``noise``)
+    refused: bool = False  #: :func:`refereed_filter` refused the filter's result and kept fewer iterations
 
 
 def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float, sigma_g: float,
-                  normal_iters: int, sigma_n_end: float | None = None, vertex_tol: float = VERTEX_TOL,
-                  max_vertex_iters: int = MAX_VERTEX_ITERS) -> np.ndarray:
+                  normal_iters: int, decay: float = 1.0, sigma_n_min: float = SIGMA_N_MIN,
+                  noise: float | None = None, stop: float | None = None, vertex_tol: float = VERTEX_TOL,
+                  max_vertex_iters: int = MAX_VERTEX_ITERS) -> Filtered:
     r"""Filter the mesh's face normals with a guidance field, then move the vertices to them.
 
-    Normal step, ``normal_iters`` times, over the vertex ring :math:`\mathcal R(i)` of each face *including the
-    face itself* (centroids :math:`c` and areas :math:`A` of the input mesh, fixed):
+    Normal step, at most ``normal_iters`` times, over the vertex ring :math:`\mathcal R(i)` of each face
+    *including the face itself* (centroids :math:`c` and areas :math:`A` of the input mesh, fixed):
 
     .. math:: n_i \leftarrow \mathrm{normalize}\Big(\sum_{j \in \mathcal R(i)} A_j\,
               e^{-\|c_i - c_j\|^2 / 2\sigma_c^2}\, e^{-\|g_i - g_j\|^2 / 2\sigma_g^2}\,
-              e^{-\|n_i - n_j\|^2 / 2\sigma_n^2}\, n_j\Big)
+              e^{-\|n_i - n_j\|^2 / 2\sigma_{n,t}^2}\, n_j\Big)
 
-    with :math:`\sigma_c` the mean centroid distance of edge-adjacent faces and :math:`\sigma_n` narrowing
-    geometrically from ``sigma_n`` at the first iteration to ``sigma_n_end`` at the last (wide first, to remove
-    the noise; narrow last, so that creases sharpen instead of rounding off). The guidance term only *separates*
-    neighbours (where the field sees a crease that the noisy normals hide); it never pulls the result towards
-    the field, so where the field is wrong or smooths a crease over, the bilateral term on the current normals
-    still keeps the pieces apart. A constant guidance gives the bilateral normal filter (with the central
-    face). Then the vertex update of Sun et al. 2007 (:func:`imdnet.baselines._mesh.vertex_update`) runs until
-    no vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times.
+    with :math:`\sigma_c` the mean centroid distance of edge-adjacent faces and
+    :math:`\sigma_{n,t} = \max(\sigma_{n,\min}, \sigma_n \cdot \mathrm{decay}^t)` at iteration ``t``: wide
+    first, to remove the noise, narrowing so that creases sharpen instead of rounding off. The guidance term only
+    *separates* neighbours (where the field sees a crease that the noisy normals hide); it never pulls the result
+    towards the field, so where the field is wrong or smooths a crease over, the bilateral term on the current
+    normals still keeps the pieces apart. A constant guidance and ``decay = 1`` give the bilateral normal filter
+    (with the central face). The vertex update of Sun et al. 2007
+    (:func:`imdnet.baselines._mesh.vertex_update`) then moves the vertices to the filtered normals, until no
+    vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times.
+
+    **Stopping rule** (with ``noise`` and ``stop``): after the iterations of :data:`CHECKPOINTS` the vertices are
+    updated and their RMS displacement along the input's vertex normals compared with the noise σ = ``noise`` ×
+    the mean edge length; the filter ends at the first checkpoint where it reaches ``stop`` × σ. A denoiser
+    should remove about the noise and no more (the discrepancy principle): a smooth surface with detail reaches
+    it after few iterations, a piecewise-flat part, whose filtered normals converge, may never reach it.
 
     Parameters
     ----------
@@ -237,11 +263,18 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     G : (m, 3) float array
         Unit guidance normals, one per face (e.g. :func:`face_guidance`).
     sigma_n, sigma_g : float
-        Range widths on the current normals and on the guidance, ``> 0`` (``inf`` switches a term off).
-    sigma_n_end : float, optional
-        The range width on the normals at the last iteration (default: ``sigma_n``, constant).
+        Range widths on the current normals (at the first iteration) and on the guidance, ``> 0`` (``inf``
+        switches a term off).
     normal_iters : int
-        Normal filtering iterations, ``>= 0``.
+        The most normal filtering iterations, ``>= 0``.
+    decay : float
+        Factor of ``sigma_n`` per iteration, in ``(0, 1]``.
+    sigma_n_min : float
+        The narrowest ``sigma_n``, ``> 0``.
+    noise : float, optional
+        The input's noise level b (σ = b × mean edge length), for the stopping rule.
+    stop : float, optional
+        The stopping rule's ratio, ``> 0`` (both or neither of ``noise`` and ``stop``).
     vertex_tol : float
         Convergence tolerance of the vertex update, ``> 0``.
     max_vertex_iters : int
@@ -249,8 +282,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
 
     Returns
     -------
-    V_denoised : (n, 3) float64 array
-        A new array in the vertex order of ``V``.
+    Filtered
+        ``(vertices, normal_iters, residual)``.
 
     Raises
     ------
@@ -261,8 +294,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     --------
     >>> import icosphere
     >>> V, F = icosphere.icosphere(2)
-    >>> X = guided_filter(V, F, per_face_normals(V, F), sigma_n=0.3, sigma_g=0.3, normal_iters=0)
-    >>> bool(np.allclose(X, V))  # no filtering: the vertex update keeps a mesh at its own normals
+    >>> out = guided_filter(V, F, per_face_normals(V, F), sigma_n=0.3, sigma_g=0.3, normal_iters=0)
+    >>> bool(np.allclose(out.vertices, V))  # no filtering: the vertex update keeps a mesh at its own normals
     True
     """
     X, F = validate_mesh(V, F)
@@ -273,21 +306,23 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         raise ValueError("G must be finite")
     sigma_n = np.inf if sigma_n == np.inf else check_positive(sigma_n, "sigma_n")
     sigma_g = np.inf if sigma_g == np.inf else check_positive(sigma_g, "sigma_g")
-    if sigma_n_end is None:
-        sigma_n_end = sigma_n
-    elif sigma_n_end != np.inf:
-        sigma_n_end = check_positive(sigma_n_end, "sigma_n_end")
-    if (sigma_n == np.inf) != (sigma_n_end == np.inf):
-        raise ValueError(f"sigma_n and sigma_n_end must both be finite or both inf, got {sigma_n}, {sigma_n_end}")
+    sigma_n_min = check_positive(sigma_n_min, "sigma_n_min")
+    decay = check_positive(decay, "decay")
+    if decay > 1:
+        raise ValueError(f"decay must be in (0, 1], got {decay}")
     normal_iters = check_iterations(normal_iters, "normal_iters")
     vertex_tol = check_positive(vertex_tol, "vertex_tol")
     max_vertex_iters = check_iterations(max_vertex_iters, "max_vertex_iters")
+    if (noise is None) != (stop is None):
+        raise ValueError("noise and stop must be given together (the stopping rule needs both)")
+    if noise is not None:
+        noise, stop = check_positive(noise, "noise"), check_positive(stop, "stop")
     n = len(X)
     N = per_face_normals(X, F)  # (m, 3)
     C = face_centroids(X, F)
     sigma_c = mean_adjacent_distance(C, face_adjacency(F, n, "edge"))
     if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
-        return X
+        return Filtered(X, 0, float("nan"))
     ring = (face_adjacency(F, n, "vertex") + sparse.identity(len(F), format="csr")).tocsr()
     ring.sort_indices()
     rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices
@@ -295,8 +330,18 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     fixed *= np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
     W = sparse.csr_matrix((fixed.copy(), cols, ring.indptr), shape=ring.shape)
     counts = np.diff(ring.indptr)
+    if noise is not None:
+        from imdnet.noise import vertex_normals
+
+        Nv = vertex_normals(X, F)
+        i, j = vertex_adjacency(F, n).nonzero()
+        sigma = noise * float(np.linalg.norm(X[i] - X[j], axis=1).mean())
+
+    def residual(Y):
+        return float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - X, Nv) ** 2)) / sigma) if noise else float("nan")
+
     for t in range(normal_iters):
-        width = sigma_n if sigma_n == np.inf else sigma_n * (sigma_n_end / sigma_n) ** (t / max(normal_iters - 1, 1))
+        width = sigma_n if sigma_n == np.inf else max(sigma_n_min, sigma_n * decay**t)
         if width != np.inf:  # |n_i - n_j|² = 2 - 2 n_i·n_j for unit normals, summed per coordinate (fast gathers)
             dot = np.zeros(len(cols))
             for c in np.ascontiguousarray(N.T):
@@ -304,7 +349,13 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
             W.data = fixed * np.exp((dot - 1.0) / width**2)
         S = W @ N
         N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
-    return vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
+        if noise is not None and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
+            Y = vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
+            ratio = residual(Y)
+            if ratio >= stop:
+                return Filtered(Y, t + 1, ratio)
+    Y = vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
+    return Filtered(Y, normal_iters, residual(Y))
 
 
 def _mean_angle(V: np.ndarray, F: np.ndarray, G: np.ndarray) -> float:
@@ -312,25 +363,23 @@ def _mean_angle(V: np.ndarray, F: np.ndarray, G: np.ndarray) -> float:
     return float(np.arccos(np.clip(np.einsum("ij,ij->i", per_face_normals(V, F), G), -1.0, 1.0)).mean())
 
 
-def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, normal_iters: int,
-                    **params) -> tuple[np.ndarray, int]:
+def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, **params) -> Filtered:
     """:func:`guided_filter`, with the guidance as referee: a result farther from it than the input is refused.
 
     If the filtered mesh's face normals are farther from ``G`` on average than the input's, the filter has
     smoothed away more than the network's field allows (a coarse tessellation read as noise, or fine detail):
-    of ``normal_iters`` halved, quartered, ... down to 0 (the input's own normals), the result closest to ``G``
-    is taken.
+    of the iterations done, halved, quartered, ... down to 0 (the input's own normals), the result closest to
+    ``G`` is taken.
 
     Parameters
     ----------
-    V, F, G, normal_iters, **params
+    V, F, G, **params
         As for :func:`guided_filter`.
 
     Returns
     -------
-    V_denoised : (n, 3) float64 array
-    normal_iters : int
-        The iterations used (``normal_iters`` unless the referee refused it).
+    Filtered
+        As :func:`guided_filter`'s, with the iterations the referee kept (``refused`` set if it refused).
 
     Examples
     --------
@@ -338,20 +387,20 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, normal_iters
     >>> from imdnet.noise import gaussian_normal_noise
     >>> V, F = icosphere.icosphere(3)
     >>> W = gaussian_normal_noise(V, F, 0.3, seed=0)
-    >>> X, k = refereed_filter(W, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=15)
-    >>> k  # the filter moved the normals towards the clean ones: accepted
+    >>> refereed_filter(W, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=15).normal_iters
     15
     """
-    X = guided_filter(V, F, G, normal_iters=normal_iters, **params)
+    out = guided_filter(V, F, G, **params)
     limit = _mean_angle(np.asarray(V, dtype=np.float64), np.asarray(F), np.asarray(G, dtype=np.float64))
-    if _mean_angle(X, F, G) <= limit:
-        return X, normal_iters
-    best = (limit, 0, None)  # 0 iterations: the input's own normals
-    k = normal_iters // 2
+    if _mean_angle(out.vertices, F, G) <= limit:
+        return out
+    params = {**params, "noise": None, "stop": None}  # fewer iterations than the stopping rule chose
+    best, k = guided_filter(V, F, G, **{**params, "normal_iters": 0}), out.normal_iters // 2
+    best_angle = limit
     while k > 0:
-        Y = guided_filter(V, F, G, normal_iters=k, **params)
-        best = min(best, (_mean_angle(Y, F, G), k, Y), key=lambda t: t[0])
+        cand = guided_filter(V, F, G, **{**params, "normal_iters": k})
+        angle = _mean_angle(cand.vertices, F, G)
+        if angle < best_angle:
+            best, best_angle = cand, angle
         k //= 2
-    if best[2] is None:
-        return guided_filter(V, F, G, normal_iters=0, **params), 0
-    return best[2], best[1]
+    return best._replace(refused=True)
