@@ -221,13 +221,13 @@ class Filtered(NamedTuple):
     """What :func:`guided_filter` returns."""
 
     vertices: np.ndarray  #: (n, 3) float64 array, the denoised positions in the input's vertex order
-    normal_iters: int  #: the normal iterations done (fewer than asked when the stopping rule ended the filter)
+    normal_iters: int  #: normal iterations done over all rounds (fewer when the stopping rule ended the filter)
     residual: float  #: RMS displacement along the input's vertex normals / the noise σ (nan without ``noise``)
     refused: bool = False  #: :func:`refereed_filter` refused the filter's result and kept fewer iterations
 
 
 def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float, sigma_g: float,
-                  normal_iters: int, decay: float = 1.0, sigma_n_min: float = SIGMA_N_MIN,
+                  normal_iters: int, decay: float = 1.0, sigma_n_min: float = SIGMA_N_MIN, rounds: int = 1,
                   noise: float | None = None, stop: float | None = None, vertex_tol: float = VERTEX_TOL,
                   max_vertex_iters: int = MAX_VERTEX_ITERS) -> Filtered:
     r"""Filter the mesh's face normals with a guidance field, then move the vertices to them.
@@ -247,11 +247,14 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     normals still keeps the pieces apart. A constant guidance and ``decay = 1`` give the bilateral normal filter
     (with the central face). The vertex update of Sun et al. 2007
     (:func:`imdnet.baselines._mesh.vertex_update`) then moves the vertices to the filtered normals, until no
-    vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times.
+    vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times. With
+    ``rounds > 1`` the whole filter runs again from the moved mesh (strong noise: the normals of the first
+    result are far more consistent than the input's).
 
     **Stopping rule** (with ``noise`` and ``stop``): after the iterations of :data:`CHECKPOINTS` the vertices are
     updated and their RMS displacement along the input's vertex normals compared with the noise σ = ``noise`` ×
-    the mean edge length; the filter ends at the first checkpoint where it reaches ``stop`` × σ. A denoiser
+    the mean edge length; the filter ends at the first checkpoint (or the end of a round) where it reaches
+    ``stop`` × σ. A denoiser
     should remove about the noise and no more (the discrepancy principle): a smooth surface with detail reaches
     it after few iterations, a piecewise-flat part, whose filtered normals converge, may never reach it.
 
@@ -271,6 +274,9 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         Factor of ``sigma_n`` per iteration, in ``(0, 1]``.
     sigma_n_min : float
         The narrowest ``sigma_n``, ``> 0``.
+    rounds : int
+        How many times the whole filter (normal iterations, then the vertex update) runs, each round from the
+        mesh the previous one made (its normals, centroids and areas; the guidance stays), ``>= 0``.
     noise : float, optional
         The input's noise level b (σ = b × mean edge length), for the stopping rule.
     stop : float, optional
@@ -311,6 +317,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     if decay > 1:
         raise ValueError(f"decay must be in (0, 1], got {decay}")
     normal_iters = check_iterations(normal_iters, "normal_iters")
+    rounds = check_iterations(rounds, "rounds")
     vertex_tol = check_positive(vertex_tol, "vertex_tol")
     max_vertex_iters = check_iterations(max_vertex_iters, "max_vertex_iters")
     if (noise is None) != (stop is None):
@@ -318,18 +325,12 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     if noise is not None:
         noise, stop = check_positive(noise, "noise"), check_positive(stop, "stop")
     n = len(X)
-    N = per_face_normals(X, F)  # (m, 3)
-    C = face_centroids(X, F)
-    sigma_c = mean_adjacent_distance(C, face_adjacency(F, n, "edge"))
-    if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
-        return Filtered(X, 0, float("nan"))
     ring = (face_adjacency(F, n, "vertex") + sparse.identity(len(F), format="csr")).tocsr()
     ring.sort_indices()
     rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices
-    fixed = 0.5 * doublearea(X, F)[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2)
-    fixed *= np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
-    W = sparse.csr_matrix((fixed.copy(), cols, ring.indptr), shape=ring.shape)
     counts = np.diff(ring.indptr)
+    edge = face_adjacency(F, n, "edge")
+    guidance = np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
     if noise is not None:
         from imdnet.noise import vertex_normals
 
@@ -340,22 +341,35 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     def residual(Y):
         return float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - X, Nv) ** 2)) / sigma) if noise else float("nan")
 
-    for t in range(normal_iters):
-        width = sigma_n if sigma_n == np.inf else max(sigma_n_min, sigma_n * decay**t)
-        if width != np.inf:  # |n_i - n_j|² = 2 - 2 n_i·n_j for unit normals, summed per coordinate (fast gathers)
-            dot = np.zeros(len(cols))
-            for c in np.ascontiguousarray(N.T):
-                dot += np.repeat(c, counts) * c[cols]
-            W.data = fixed * np.exp((dot - 1.0) / width**2)
-        S = W @ N
-        N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
-        if noise is not None and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
-            Y = vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
-            ratio = residual(Y)
-            if ratio >= stop:
-                return Filtered(Y, t + 1, ratio)
-    Y = vertex_update(X, F, N, max_vertex_iters, tol=vertex_tol)
-    return Filtered(Y, normal_iters, residual(Y))
+    Y, done = X, 0
+    for _ in range(rounds):
+        N = per_face_normals(Y, F)  # (m, 3)
+        C = face_centroids(Y, F)
+        sigma_c = mean_adjacent_distance(C, edge)
+        if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
+            break
+        fixed = 0.5 * doublearea(Y, F)[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1)
+                                                      / sigma_c**2) * guidance  # (nnz,)
+        W = sparse.csr_matrix((fixed.copy(), cols, ring.indptr), shape=ring.shape)
+        for t in range(normal_iters):
+            width = sigma_n if sigma_n == np.inf else max(sigma_n_min, sigma_n * decay**t)
+            if width != np.inf:  # |n_i - n_j|² = 2 - 2 n_i·n_j for unit normals, summed per coordinate
+                dot = np.zeros(len(cols))
+                for c in np.ascontiguousarray(N.T):
+                    dot += np.repeat(c, counts) * c[cols]
+                W.data = fixed * np.exp((dot - 1.0) / width**2)
+            S = W @ N
+            N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
+            done += 1
+            if noise is not None and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
+                Z = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
+                ratio = residual(Z)
+                if ratio >= stop:
+                    return Filtered(Z, done, ratio)
+        Y = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
+        if noise is not None and residual(Y) >= stop:
+            break
+    return Filtered(Y, done, residual(Y))
 
 
 def _mean_angle(V: np.ndarray, F: np.ndarray, G: np.ndarray) -> float:
