@@ -5,8 +5,9 @@ max_planck, homer, fish, bumpy_cube and the procedural CAD parts `cad_shape(2001
 uses; `bench/eval_guided.py` scores seeds 1001..). For every shape and noise level b (the noise of `imd bench`),
 the noisy copy goes through the network once (`imdnet.denoise.run`, its spherical map cached with --cache); then
 `imdnet.guided.guided_filter` runs, with the network's face guidance, for every grid point (sigma_g, sigma_n,
-decay) and every iteration count of `imdnet.guided.CHECKPOINTS` up to --max-iters; each result is scored by E_θ
-against the clean mesh, and its residual (RMS displacement along the normals / the estimated noise) is recorded.
+decay, rounds) and every iteration count per round of `imdnet.guided.CHECKPOINTS` up to --max-iters; each
+result is scored by E_θ against the clean mesh, and its residual (RMS displacement along the normals / the
+estimated noise) is recorded.
 A rule (grid point, stopping ratio, iteration cap) picks, per cell, the first checkpoint whose residual reaches
 the ratio (else the cap).
 Prints, per b:
@@ -41,20 +42,23 @@ from sphparam.io import load_mesh
 SIGMA_G = (0.25, np.inf)
 SIGMA_N = (0.5, 0.7)
 DECAY = (0.9, 0.95, 1.0)
+ROUNDS = (1, 2, 3)
 STOPS = (0.8, 0.85, 0.9, 0.95, 1.0, 1.1, np.inf)
 CAPS = (16, 32, 64)
 
 
 def records(noisy, F, V, G, max_iters):
-    """{(sigma_g, sigma_n, decay): [(k, residual, E_θ), ...]} over the checkpoints up to ``max_iters``."""
+    """{(sigma_g, sigma_n, decay, rounds): [(k, residual, E_θ), ...]}, k normal iterations per round at the
+    checkpoints up to ``max_iters``."""
     b = estimate_noise(noisy, F)
     sigma = b * _mean_edge_length(noisy, F)
     Nv = vertex_normals(noisy, F)
     out = {}
-    for sg, sn, decay in itertools.product(SIGMA_G, SIGMA_N, DECAY):
+    for sg, sn, decay, rounds in itertools.product(SIGMA_G, SIGMA_N, DECAY, ROUNDS):
         rec = []
         for k in (c for c in CHECKPOINTS if c <= max_iters):
-            X = guided_filter(noisy, F, G, sigma_n=sn, sigma_g=sg, decay=decay, normal_iters=k).vertices
+            X = guided_filter(noisy, F, G, sigma_n=sn, sigma_g=sg, decay=decay, normal_iters=k,
+                              rounds=rounds).vertices
             residual = float(np.sqrt(np.mean(np.einsum("ij,ij->i", X - noisy, Nv) ** 2)) / sigma) if sigma else 0.0
             rec.append((k, residual, float(angular_error(X, V, F))))
         out[(sg, sn, decay)] = rec
@@ -103,7 +107,8 @@ def main():
             cells[b].append((group, offset_ratio(noisy, F), rec))
             best = min(e for r in rec.values() for _, _, e in r)
             print(f"{name} b={b:g}: best E_θ {best:.2f}°", flush=True)
-    print("\n| b | cells | offset ratio | best rules: (sigma_g, sigma_n, decay), stop, cap: score (CAD, shared) |")
+    print("\n| b | cells | offset ratio | best rules: (sigma_g, sigma_n, decay, rounds), stop, cap: score (CAD, "
+          "shared) |")
     print("|---|---|---|---|")
     for b in levels:
         scores = []

@@ -148,7 +148,8 @@ def test_the_noise_estimate_of_a_fine_clean_sphere_is_near_zero():
 def test_strength_interpolates_the_table():
     for row in STRENGTH_TABLE:
         p = strength(float(row[0]))
-        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["normal_iters"]) == (row[1], row[2], row[3], int(row[4]))
+        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["normal_iters"], p["rounds"]) == \
+            (row[1], row[2], row[3], int(row[4]), int(row[5]))
     mid = strength(float(STRENGTH_TABLE[:2, 0].mean()))  # half way between the first two rows
     assert mid["sigma_n"] == pytest.approx(STRENGTH_TABLE[:2, 1].mean())
     assert mid["decay"] == pytest.approx(STRENGTH_TABLE[:2, 2].mean())
@@ -227,3 +228,17 @@ def test_the_referee_refuses_a_filter_that_moves_away_from_the_guidance():
     out = refereed_filter(noisy, F, per_face_normals(V, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
     assert out.normal_iters == 8 and not out.refused
     assert angular_error(out.vertices, V, F) < 0.5 * angular_error(noisy, V, F)
+
+
+def test_rounds_repeat_the_filter_from_the_moved_mesh():
+    V, F = blob(3, level=3)
+    noisy = gaussian_normal_noise(V, F, 0.4, seed=6)
+    G = per_face_normals(V, F)
+    params = {"sigma_n": 0.6, "decay": 0.9, "sigma_g": 0.3, "normal_iters": 5}
+    once = guided_filter(noisy, F, G, **params).vertices
+    twice = guided_filter(noisy, F, G, **params, rounds=2)
+    np.testing.assert_allclose(twice.vertices, guided_filter(once, F, G, **params).vertices, atol=1e-12)
+    assert twice.normal_iters == 10
+    assert np.array_equal(guided_filter(noisy, F, G, **params, rounds=0).vertices, noisy)
+    with pytest.raises(ValueError, match="rounds must be >= 0"):
+        guided_filter(noisy, F, G, **params, rounds=-1)

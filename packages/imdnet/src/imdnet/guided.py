@@ -3,14 +3,15 @@ r"""Network-guided normal filtering: the denoised mesh made at the user's own re
 The network sees the mesh resampled on the icosphere; its normal field has the icosphere's resolution. The
 ``"guided"`` transfer of :func:`imdnet.denoise.run` therefore does not copy that field onto the user's mesh: it
 filters the user's *own* face normals, and the network only decides which neighbours belong to the same smooth
-piece (a joint range term on its field, beside the bilateral term on the current normals). How strongly to
-filter follows from the noise measured on the input itself (:func:`estimate_noise`, :func:`strength`).
+piece (a joint range term on its field, beside the bilateral term on the current normals) and referees the
+result (:func:`refereed_filter`). How strongly to filter follows from the noise measured on the input itself
+(:func:`estimate_noise`, :func:`strength`), and the filter stops once the vertices have moved about that noise.
 
 Examples
 --------
 >>> import icosphere
 >>> from imdnet.metrics import angular_error
->>> from imdnet.noise import gaussian_normal_noise, vertex_normals
+>>> from imdnet.noise import gaussian_normal_noise
 >>> V, F = icosphere.icosphere(3)
 >>> W = gaussian_normal_noise(V, F, 0.3, seed=0)
 >>> b = estimate_noise(W, F)
@@ -44,15 +45,15 @@ from imdnet.baselines._mesh import (
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
            "Filtered", "STRENGTH_TABLE", "STOP", "CHECKPOINTS", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
-#: The rule of :func:`strength`: rows ``(b, sigma_n, decay, sigma_g, normal_iters)``, interpolated in ``b``
-#: (clamped at both ends; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance fades out where it is ``inf``),
-#: with the stopping rule at :data:`STOP`. Calibrated with ``bench/calibrate_guided.py`` on the default model's
-#: *training* shapes (4 shared meshes and 6 procedural CAD parts, noisy copies at b = 0.1, 0.2, 0.5), never on
-#: its validation shapes.
+#: The rule of :func:`strength`: rows ``(b, sigma_n, decay, sigma_g, normal_iters, rounds)``, interpolated in
+#: ``b`` (clamped at both ends; the counts rounded; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance
+#: fades out where it is ``inf``), with the stopping rule at :data:`STOP`. Calibrated with
+#: ``bench/calibrate_guided.py`` on the default model's *training* shapes (4 shared meshes and procedural CAD
+#: parts, noisy copies at b = 0.1, 0.2, 0.5), never on its validation shapes.
 STRENGTH_TABLE = np.array([
-    [0.1, 0.7, 0.90, 0.25, 64],
-    [0.2, 0.5, 0.95, np.inf, 64],
-    [0.5, 0.7, 0.95, np.inf, 32],
+    [0.1, 0.7, 0.90, 0.25, 64, 1],
+    [0.2, 0.5, 0.95, np.inf, 32, 2],
+    [0.5, 0.7, 0.90, np.inf, 16, 2],
 ])
 #: The stopping rule of :func:`guided_filter` used by :func:`imdnet.denoise.run`: the filter ends once the
 #: vertices moved this fraction of the estimated noise (RMS along the normals).
@@ -193,13 +194,13 @@ def strength(b: float) -> dict:
     Returns
     -------
     params : dict
-        ``sigma_n``, ``decay``, ``sigma_g`` (floats) and ``normal_iters`` (int): keyword arguments of
+        ``sigma_n``, ``decay``, ``sigma_g`` (floats), ``normal_iters`` and ``rounds`` (ints): keyword arguments of
         :func:`guided_filter`.
 
     Examples
     --------
     >>> sorted(strength(0.1))
-    ['decay', 'normal_iters', 'sigma_g', 'sigma_n']
+    ['decay', 'normal_iters', 'rounds', 'sigma_g', 'sigma_n']
     >>> strength(0.5)["sigma_g"]  # the guidance is off at high noise
     inf
     """
@@ -210,7 +211,8 @@ def strength(b: float) -> dict:
     weight = float(np.interp(b, T[:, 0], 1.0 / T[:, 3] ** 2))  # 1 / sigma_g², 0 where the guidance is off
     return {"sigma_n": float(np.interp(b, T[:, 0], T[:, 1])), "decay": float(np.interp(b, T[:, 0], T[:, 2])),
             "sigma_g": float(1.0 / np.sqrt(weight)) if weight > 0 else np.inf,
-            "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 4]))))}
+            "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 4])))),
+            "rounds": int(round(float(np.interp(b, T[:, 0], T[:, 5]))))}
 
 
 #: Iterations after which :func:`guided_filter` checks its stopping rule (and always after the last).
