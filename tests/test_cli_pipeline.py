@@ -43,7 +43,7 @@ def test_dataset_synth_vertices(tmp_path):
     assert "--vertices" in " ".join(runner.invoke(app, ["dataset", "synth", "--help"], terminal_width=200)
                                     .output.split())
     for extra, message in ((["--vertices", "8e2"], "--vertices must be an integer"),
-                           (["--vertices", "50"], "--vertices must be in 100..200000 for kind 'cad'"),
+                           (["--vertices", "50"], "vertex count 50 is outside the range of kind 'cad': 100..200000"),
                            (["--vertices", "800", "--kinds", "cad,blob"], "kind 'blob'"),
                            (["--vertices", "2000", "--kinds", "lowpoly"], "300..1500")):
         res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "t"), *extra])

@@ -79,7 +79,7 @@ def synth_command(
     """Generate N procedural shapes (closed genus 0), deterministically: CAD-like parts and smooth blobs by
     default; --vertices sets their density (e.g. CAD parts at a chosen size for benchmarks)."""
     with user_errors():
-        from imdnet.shapes import KINDS, synth_dataset, vertices_range
+        from imdnet.shapes import synth_dataset
 
         if n < 1:
             raise ValueError(f"N must be >= 1, got {n}")
@@ -90,13 +90,5 @@ def synth_command(
                 n_vertices = int(vertices.strip())
             except ValueError:
                 raise ValueError(f"--vertices must be an integer, got {vertices!r}") from None
-            for kind in (k for k in dict.fromkeys(chosen) if k in KINDS):  # unknown kinds: synth_dataset says
-                rng = vertices_range(kind)
-                if rng is None:
-                    raise ValueError(f"--vertices: kind {kind!r} has no vertex count (icosphere connectivity); "
-                                     "leave it out of --kinds")
-                if not rng[0] <= n_vertices <= rng[1]:
-                    raise ValueError(f"--vertices must be in {rng[0]}..{rng[1]} for kind {kind!r}, "
-                                     f"got {n_vertices}")
         paths = synth_dataset(n, out, seed=seed, kinds=chosen, n_vertices=n_vertices)
     typer.echo(f"{len(paths)} shapes in {out}")
