@@ -384,8 +384,8 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, **params) -> Fi
 
     If the filtered mesh's face normals are farther from ``G`` on average than the input's, the filter has
     smoothed away more than the network's field allows (a coarse tessellation read as noise, or fine detail):
-    of the iterations done, halved, quartered, ... down to 0 (the input's own normals), the result closest to
-    ``G`` is taken.
+    of one round with the iterations done halved, quartered, ... down to 0 (the input's own normals), the
+    result closest to ``G`` is taken.
 
     Parameters
     ----------
@@ -410,8 +410,10 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, **params) -> Fi
     limit = _mean_angle(np.asarray(V, dtype=np.float64), np.asarray(F), np.asarray(G, dtype=np.float64))
     if _mean_angle(out.vertices, F, G) <= limit:
         return out
-    params = {**params, "noise": None, "stop": None}  # fewer iterations than the stopping rule chose
-    best, k = guided_filter(V, F, G, **{**params, "normal_iters": 0}), out.normal_iters // 2
+    # weaker filters: one round, fewer iterations than the stopping rule chose, no stopping rule
+    params = {**params, "noise": None, "stop": None, "rounds": 1}
+    best = guided_filter(V, F, G, **{**params, "normal_iters": 0})
+    k = min(out.normal_iters, params["normal_iters"]) // 2
     best_angle = limit
     while k > 0:
         cand = guided_filter(V, F, G, **{**params, "normal_iters": k})
