@@ -220,7 +220,8 @@ def test_the_referee_refuses_a_filter_that_moves_away_from_the_guidance():
     V, F = blob(2, level=3)
     noisy = gaussian_normal_noise(V, F, 0.2, seed=4)
     # guidance = the input's own normals: any filtering moves away from it, so it is refused down to 0 iterations
-    out = refereed_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8)
+    out = refereed_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5, sigma_g=np.inf, normal_iters=8,
+                          rounds=2)
     assert out.normal_iters == 0 and out.refused
     np.testing.assert_allclose(out.vertices, guided_filter(noisy, F, per_face_normals(noisy, F), sigma_n=0.5,
                                                            sigma_g=np.inf, normal_iters=0).vertices, atol=0)

@@ -17,9 +17,10 @@ DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetenso
 
 #: How the network's result goes back to the user's connectivity (see :func:`run`); the first is the default.
 TRANSFERS = ("guided", "normals", "displacement")
-#: Vertex-update iterations per transfer when ``refine`` is not given. For "guided", the cap of an update run to
-#: convergence (:data:`imdnet.guided.MAX_VERTEX_ITERS`). For "normals", 3: following the network's field further
-#: over-smooths at low noise (MODEL_CARD.md, "Back to the original connectivity"). "displacement" keeps its 10.
+#: Vertex-update iterations per transfer when ``refine`` is not given. For "guided", the cap of an update that
+#: stops early once the vertices barely move (:data:`imdnet.guided.MAX_VERTEX_ITERS`). For "normals", 3:
+#: following the network's field further over-smooths at low noise (MODEL_CARD.md, "Back to the original
+#: connectivity"). "displacement" keeps its 10.
 DEFAULT_REFINE = {"guided": 20, "normals": 3, "displacement": 10}
 
 
@@ -69,7 +70,7 @@ class DenoiseResult:
         The transfer used (see :func:`run`).
     refine : int
         The vertex-update iterations used (``DEFAULT_REFINE[transfer]`` when none were given; with "guided"
-        the cap of the update run to convergence).
+        the cap of an update that stops early).
     noise_estimate : float or None
         With "guided": the noise level b measured on the input (:func:`imdnet.guided.estimate_noise`).
     filter : dict or None
@@ -167,11 +168,12 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     ``"guided"`` (default)
         The input's own face normals are filtered at its own resolution, with the network's field (averaged
         over each face's footprint, :func:`imdnet.guided.face_guidance`) as a joint range term beside the
-        bilateral one (:func:`imdnet.guided.guided_filter`); then the vertex update runs to convergence. The
-        strength (range widths, iteration count) follows the noise level measured on the input
-        (:func:`imdnet.guided.estimate_noise`, :func:`imdnet.guided.strength`), or the ``strength`` given. A
-        result whose normals end farther from the network's field than the input's is refused and the filter
-        weakened (:func:`imdnet.guided.refereed_filter`; ``notes`` says so).
+        bilateral one (:func:`imdnet.guided.guided_filter`); then the vertex update moves the vertices to them.
+        The strength (range widths, iteration cap, rounds) follows the noise level measured on the input
+        (:func:`imdnet.guided.estimate_noise`, :func:`imdnet.guided.strength`), or the ``strength`` given, and
+        the filter stops once the vertices have moved about that noise. A result whose normals end farther from
+        the network's field than the input's is refused and the filter weakened
+        (:func:`imdnet.guided.refereed_filter`; ``notes`` says so).
     ``"normals"``
         ``refine`` iterations of the normal-integration vertex update (:func:`fit_to_normals`) of every input
         vertex, **from its noisy position**, towards the field itself (the iteration count is the fidelity
@@ -199,8 +201,8 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     transfer : {"guided", "normals", "displacement"}
         See above.
     refine : int, optional
-        Vertex-update iterations (default :data:`DEFAULT_REFINE` of ``transfer``; with "guided" the cap of the
-        update run to convergence; 0: with "guided" / "normals" the input comes back unchanged, with
+        Vertex-update iterations (default :data:`DEFAULT_REFINE` of ``transfer``; with "guided" the cap of an
+        update that stops early; 0: with "guided" / "normals" the input comes back unchanged, with
         "displacement" only the cell displacements are applied).
     strength : "auto" or float
         With "guided": the noise level b the filter is set for; ``"auto"`` measures it on the input.
