@@ -324,13 +324,14 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
     inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
     faces = np.repeat(np.arange(m), 3)
     avg = sparse.csr_matrix((inv[F.ravel()], (F.ravel(), faces)), shape=(n, m))  # (n, m) mean over F(i)
+    centroid = sparse.csr_matrix((np.full(3 * m, 1.0 / 3.0), (faces, F.ravel())), shape=(m, n))  # (m, n)
     Q = (avg @ (N[:, :, None] * N[:, None, :]).reshape(m, 9)).reshape(n, 3, 3)  # (n, 3, 3)
     keep = None if movable is None else ~np.asarray(movable, dtype=bool)
     if tol is not None:
         i, j = vertex_adjacency(F, n).nonzero()
         tol = tol * float(np.linalg.norm(X[i] - X[j], axis=1).mean()) if i.size else 0.0
     for _ in range(iterations):
-        C = face_centroids(X, F)  # (m, 3)
+        C = centroid @ X  # (m, 3) face centroids
         b = avg @ (N * np.einsum("fk,fk->f", N, C)[:, None])  # (n, 3)
         step = b - np.einsum("ijk,ik->ij", Q, X)
         if keep is not None:
