@@ -3,8 +3,10 @@
 Tables printed:
   1. training step (forward + backward + Adam) time and peak RSS at r=5 and r=6, batch 8, paper widths;
   2. `imdnet.denoise.run` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
-     at and at r=6 (each once): time and peak RSS per stage (target on the 2-core reference machine: <= 10 s
-     end to end at r=6).
+     at and at r=6 (each once), and on a noisy procedural CAD part (`cad_shape(1001)`, ~15k vertices, b = 0.1:
+     the guided transfer's slowest case, its filter running to the iteration cap) at the model's r: time and
+     peak RSS per stage (targets on the 2-core reference machine: <= 5 s end to end at r=6, the "transfer"
+     stage <= 1 s).
 
 Usage: python bench/bench_imdnet.py [--levels 5,6] [--batch 8] [--skip-train] [--skip-denoise]
 """
@@ -106,6 +108,17 @@ def main():
         # the model's own level, the level it was trained at (if it was re-instantiated) and r=6, once each
         for r in sorted({model.r, int(info.get("r_trained", model.r)), 6}):
             subprocess.run([*me, "--_denoise", str(SHARED / mesh["file"]), str(r)], check=True)
+        import tempfile
+
+        from imdnet.noise import gaussian_normal_noise
+        from imdnet.shapes import cad_shape
+        from sphparam.io import save_mesh
+
+        V, F = cad_shape(1001, n_vertices=15_000)
+        with tempfile.TemporaryDirectory() as tmp:
+            part = Path(tmp) / "cad1001_b0.1.ply"
+            save_mesh(part, gaussian_normal_noise(V, F, 0.1, seed=0), F)
+            subprocess.run([*me, "--_denoise", str(part), str(model.r)], check=True)
 
 
 if __name__ == "__main__":
