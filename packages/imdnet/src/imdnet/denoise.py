@@ -76,8 +76,9 @@ class DenoiseResult:
     filter : dict or None
         With "guided": the filter parameters (:func:`imdnet.guided.strength`'s for ``b``, the noise level they
         were chosen for, and the overrides), ``normal_iters_max``, the normal iterations done (``normal_iters``,
-        fewer when the stopping rule or the referee ended the filter) and ``residual`` (the vertices' RMS
-        displacement along the normals / the estimated noise).
+        fewer when the stopping rule or the referee ended the filter), ``residual`` (the vertices' RMS
+        displacement along the normals / the estimated noise) and ``refused`` (the referee kept a weaker filter:
+        one round, ``normal_iters`` iterations).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
     """
@@ -288,7 +289,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
             notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
                          "check the result")
         params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],
-                  "normal_iters": filtered.normal_iters, "residual": filtered.residual}
+                  "normal_iters": filtered.normal_iters, "residual": filtered.residual, "refused": filtered.refused}
     elif transfer == "normals":
         out_clean = Vn.copy()
     else:
