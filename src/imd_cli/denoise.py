@@ -33,8 +33,8 @@ def denoise_command(
                                                           "--strength's)."),
     sigma_g: float = typer.Option(None, "--sigma-g", help="guided: range width on the network's field (overrides "
                                                           "--strength's)."),
-    normal_iters: int = typer.Option(None, "--normal-iters", help="guided: normal filtering iterations (overrides "
-                                                                  "--strength's)."),
+    normal_iters: int = typer.Option(None, "--normal-iters", help="guided: the most normal filtering iterations "
+                                                                  "per round (overrides --strength's)."),
     repair: bool = typer.Option(False, "--repair/--no-repair",
                                 help="If IN is not closed genus 0, run `imd repair` on it first (in memory; "
                                      "--connectivity original then means the repaired mesh's)."),
