@@ -1,4 +1,4 @@
-"""Calibrate the guided transfer's strength rule (`imdnet.guided.STRENGTH_TABLE`, `STOP`) and noise curve.
+"""Calibrate the guided transfer's strength rule (`imdnet.guided.STRENGTH_TABLE`) and noise curve.
 
 Only shapes the default model was trained on, never its validation shapes: by default the training shared meshes
 max_planck, homer, fish, bumpy_cube and the procedural CAD parts `cad_shape(2001..)` (seeds that no evaluation
@@ -15,7 +15,7 @@ Prints, per b:
   the best rules by the mean of E_θ / (the cell's best E_θ over all grid points and checkpoints), the CAD parts
   and the shared meshes weighing half each, so that CAD parts (a few degrees) and scans (tens) count the same.
 
-Usage: python bench/calibrate_guided.py [--levels 0.05,0.1,0.2,0.3,0.5,0.7] [--shapes a,b] [--cad 8]
+Usage: python bench/calibrate_guided.py [--levels 0.1,0.2,0.3,0.5] [--shapes a,b] [--cad 8]
                                         [--cad-vertices 15000] [--max-iters 64] [--cache DIR]
 """
 
@@ -40,7 +40,7 @@ from sphparam import validate_mesh
 from sphparam.io import load_mesh
 
 SIGMA_G = (0.25, np.inf)
-SIGMA_N = (0.5, 0.7)
+SIGMA_N = (0.35, 0.5, 0.7)
 DECAY = (0.9, 0.95, 1.0)
 ROUNDS = (1, 2, 3)
 STOPS = (0.8, 0.85, 0.9, 0.95, 1.0, 1.1, np.inf)
@@ -79,7 +79,7 @@ def chosen(rec, stop, cap):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--levels", default="0.05,0.1,0.2,0.3,0.5,0.7")
+    ap.add_argument("--levels", default="0.1,0.2,0.3,0.5")
     ap.add_argument("--shapes", default="max_planck,homer,fish,bumpy_cube")
     ap.add_argument("--cad", type=int, default=8, help="procedural CAD parts, seeds 2001..")
     ap.add_argument("--cad-vertices", type=int, default=15000)

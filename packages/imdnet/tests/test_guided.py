@@ -148,8 +148,8 @@ def test_the_noise_estimate_of_a_fine_clean_sphere_is_near_zero():
 def test_strength_interpolates_the_table():
     for row in STRENGTH_TABLE:
         p = strength(float(row[0]))
-        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["normal_iters"], p["rounds"]) == \
-            (row[1], row[2], row[3], int(row[4]), int(row[5]))
+        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["normal_iters"], p["rounds"], p["stop"]) == \
+            (row[1], row[2], row[3], int(row[4]), int(row[5]), row[6])
     mid = strength(float(STRENGTH_TABLE[:2, 0].mean()))  # half way between the first two rows
     assert mid["sigma_n"] == pytest.approx(STRENGTH_TABLE[:2, 1].mean())
     assert mid["decay"] == pytest.approx(STRENGTH_TABLE[:2, 2].mean())
@@ -173,8 +173,8 @@ def test_guided_filter_is_deterministic_and_leaves_its_inputs(part):
     noisy = gaussian_normal_noise(V, F, 0.2, seed=3)
     G = per_face_normals(V, F)
     keep = noisy.copy(), G.copy()
-    a = guided_filter(noisy, F, G, **strength(0.2), noise=0.2, stop=0.9).vertices
-    b = guided_filter(noisy, F, G, **strength(0.2), noise=0.2, stop=0.9).vertices
+    a = guided_filter(noisy, F, G, **strength(0.2), noise=0.2).vertices
+    b = guided_filter(noisy, F, G, **strength(0.2), noise=0.2).vertices
     assert np.array_equal(a, b)
     assert np.array_equal(noisy, keep[0]) and np.array_equal(G, keep[1])
 

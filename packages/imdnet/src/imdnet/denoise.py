@@ -270,7 +270,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     t = time.perf_counter()
     noise, params = None, None
     if transfer == "guided":
-        from imdnet.guided import STOP, estimate_noise, face_guidance, refereed_filter
+        from imdnet.guided import estimate_noise, face_guidance, refereed_filter
         from imdnet.guided import strength as strength_for
         from imdnet.noise import vertex_normals
 
@@ -278,14 +278,14 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         b = noise if guided["strength"] == "auto" else guided["strength"]
         params = {**strength_for(b), **guided["overrides"]}
         G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
-        stop = {"noise": b, "stop": STOP} if b > 0 else {}
-        filtered = refereed_filter(Vn, Fc, G, **params, **stop, max_vertex_iters=refine)
+        rule = {"noise": b} if b > 0 else {"stop": None}  # the stopping rule needs a noise level
+        filtered = refereed_filter(Vn, Fc, G, **{**params, **rule}, max_vertex_iters=refine)
         out_clean = filtered.vertices
         if filtered.refused:
             notes.append(f"the filter set for b = {b:.3f} moved the normals away from the network's field; "
                          f"{filtered.normal_iters} normal iterations kept (a coarse tessellation or fine detail "
                          "reads as noise: check the result)")
-        elif filtered.residual > 1.5 * STOP:
+        elif b > 0 and filtered.residual > 1.5 * params["stop"]:
             notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
                          "check the result")
         params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],

@@ -17,7 +17,7 @@ Examples
 >>> b = estimate_noise(W, F)
 >>> bool(0.2 < b < 0.4)
 True
->>> out = guided_filter(W, F, per_face_normals(V, F), **strength(b), noise=b, stop=STOP)  # clean normals as guidance
+>>> out = guided_filter(W, F, per_face_normals(V, F), **strength(b), noise=b)  # clean normals as guidance
 >>> bool(angular_error(out.vertices, V, F) < 0.2 * angular_error(W, V, F))
 True
 """
@@ -43,21 +43,19 @@ from imdnet.baselines._mesh import (
 )
 
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
-           "Filtered", "STRENGTH_TABLE", "STOP", "CHECKPOINTS", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
+           "Filtered", "STRENGTH_TABLE", "CHECKPOINTS", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
-#: The rule of :func:`strength`: rows ``(b, sigma_n, decay, sigma_g, normal_iters, rounds)``, interpolated in
-#: ``b`` (clamped at both ends; the counts rounded; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance
-#: fades out where it is ``inf``), with the stopping rule at :data:`STOP`. Calibrated with
+#: The rule of :func:`strength`: rows ``(b, sigma_n, decay, sigma_g, normal_iters, rounds, stop)``, interpolated
+#: in ``b`` (clamped at both ends; the counts rounded; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance
+#: fades out where it is ``inf``); ``stop`` is the stopping rule's ratio. Calibrated with
 #: ``bench/calibrate_guided.py`` on the default model's *training* shapes (4 shared meshes and procedural CAD
-#: parts, noisy copies at b = 0.1, 0.2, 0.5), never on its validation shapes.
+#: parts, noisy copies at b = 0.1, 0.2, 0.3, 0.5), never on its validation shapes.
 STRENGTH_TABLE = np.array([
-    [0.1, 0.7, 0.90, 0.25, 64, 1],
-    [0.2, 0.5, 0.95, np.inf, 32, 2],
-    [0.5, 0.7, 0.90, np.inf, 16, 2],
+    [0.1, 0.7, 0.90, 0.25, 64, 1, 0.95],
+    [0.2, 0.5, 0.95, np.inf, 32, 2, 0.95],
+    [0.3, 0.5, 0.95, np.inf, 32, 3, 0.90],
+    [0.5, 0.7, 0.90, np.inf, 16, 2, 0.95],
 ])
-#: The stopping rule of :func:`guided_filter` used by :func:`imdnet.denoise.run`: the filter ends once the
-#: vertices moved this fraction of the estimated noise (RMS along the normals).
-STOP = 0.95
 #: The narrowest range width on the normals in :func:`guided_filter`'s schedule.
 SIGMA_N_MIN = 0.3
 #: The vertex update stops when no vertex moves more than this fraction of the mean edge length ...
@@ -194,13 +192,13 @@ def strength(b: float) -> dict:
     Returns
     -------
     params : dict
-        ``sigma_n``, ``decay``, ``sigma_g`` (floats), ``normal_iters`` and ``rounds`` (ints): keyword arguments of
-        :func:`guided_filter`.
+        ``sigma_n``, ``decay``, ``sigma_g``, ``stop`` (floats), ``normal_iters`` and ``rounds`` (ints): keyword
+        arguments of :func:`guided_filter` (give ``noise`` with them for the stopping rule).
 
     Examples
     --------
     >>> sorted(strength(0.1))
-    ['decay', 'normal_iters', 'rounds', 'sigma_g', 'sigma_n']
+    ['decay', 'normal_iters', 'rounds', 'sigma_g', 'sigma_n', 'stop']
     >>> strength(0.5)["sigma_g"]  # the guidance is off at high noise
     inf
     """
@@ -212,7 +210,8 @@ def strength(b: float) -> dict:
     return {"sigma_n": float(np.interp(b, T[:, 0], T[:, 1])), "decay": float(np.interp(b, T[:, 0], T[:, 2])),
             "sigma_g": float(1.0 / np.sqrt(weight)) if weight > 0 else np.inf,
             "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 4])))),
-            "rounds": int(round(float(np.interp(b, T[:, 0], T[:, 5]))))}
+            "rounds": int(round(float(np.interp(b, T[:, 0], T[:, 5])))),
+            "stop": float(np.interp(b, T[:, 0], T[:, 6]))}
 
 
 #: Iterations after which :func:`guided_filter` checks its stopping rule (and always after the last).
