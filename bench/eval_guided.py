@@ -9,7 +9,8 @@ normals, σ = b · mean edge length, the noise of `imd bench`: `imdnet.benchmark
   normals     the previous default transfer ("normals", 3 iterations), same network pass;
   bnf, gnf    the project's bilateral and guided normal filters with their published defaults;
 scored against the clean mesh: E_θ (mean face-normal angle, degrees), E_D (mean vertex distance) and the
-two-sided Hausdorff distance, both relative to the bounding-box diagonal. Meshes are normalised (bbox diagonal 1)
+two-sided Hausdorff distance (`sphparam.hausdorff`, surface-sampled), both relative to the bounding-box
+diagonal. Meshes are normalised (bbox diagonal 1)
 first. Prints one row per (mesh, b), then the means per group and b with the verdicts of the acceptance:
 mean E_θ of imd ≤ BNF and ≤ GNF; on the CAD parts ≤ 0.8 × the better of the two; never above the noisy input on
 any mesh; mean E_D at most 10 % above the better classical filter's.
@@ -25,7 +26,6 @@ import json
 import time
 from pathlib import Path
 
-import igl
 import numpy as np
 from _noisy import noisy_map
 
@@ -35,7 +35,7 @@ from imdnet.checkpoint import load_model
 from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error, distance_error
 from imdnet.shapes import cad_shape
-from sphparam import validate_mesh
+from sphparam import hausdorff, validate_mesh
 from sphparam.io import load_mesh, save_mesh
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
@@ -45,12 +45,6 @@ METHODS = ("noisy", "imd", "normals", "bnf", "gnf")
 def normalised(V: np.ndarray) -> np.ndarray:
     lo, hi = V.min(axis=0), V.max(axis=0)
     return (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
-
-
-def hausdorff(A: np.ndarray, B: np.ndarray, F: np.ndarray) -> float:
-    """Two-sided Hausdorff distance between the surfaces (A, F) and (B, F) (libigl, exact point-to-surface)."""
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    return float(igl.hausdorff(np.ascontiguousarray(A), F, np.ascontiguousarray(B), F))
 
 
 def shapes(args, info) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
@@ -111,7 +105,7 @@ def main():
             et = {m: float(angular_error(X, V, F)) for m, X in out.items()}
             ed = {m: float(distance_error(X, V)) for m, X in out.items()}
             best = min(("bnf", "gnf"), key=lambda m: et[m])
-            hd = {m: hausdorff(out[m], V, F) for m in ("imd", best)}
+            hd = {m: hausdorff(V, F, out[m], F, n_samples=50_000)["hausdorff"] for m in ("imd", best)}
             row = {"group": group, "mesh": name, "b": b, "E_theta": et, "E_D": ed, "H_imd": hd["imd"],
                    "H_best": hd[best], "b_est": res.noise_estimate}
             rows.append(row)
