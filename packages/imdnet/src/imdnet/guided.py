@@ -255,9 +255,9 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     **Stopping rule** (with ``noise`` and ``stop``): after the iterations of :data:`CHECKPOINTS` the vertices are
     updated and their RMS displacement along the input's vertex normals compared with the noise σ = ``noise`` ×
     the mean edge length; the filter ends at the first checkpoint (or the end of a round) where it reaches
-    ``stop`` × σ. A denoiser
-    should remove about the noise and no more (the discrepancy principle): a smooth surface with detail reaches
-    it after few iterations, a piecewise-flat part, whose filtered normals converge, may never reach it.
+    ``stop`` × σ. A denoiser should remove about the noise and no more (the discrepancy principle): a smooth
+    surface with detail reaches it after few iterations, a piecewise-flat part, whose filtered normals converge,
+    may never reach it.
 
     Parameters
     ----------
@@ -290,7 +290,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     Returns
     -------
     Filtered
-        ``(vertices, normal_iters, residual)``.
+        ``(vertices, normal_iters, residual, refused)`` (``refused`` is always False here).
 
     Raises
     ------
