@@ -21,10 +21,18 @@ def fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+#: ``MeshTopologyError.test`` values that `imd repair` fixes (a mesh that encloses a volume, rebuilt closed genus 0)
+REPAIRABLE = frozenset({"degenerate", "duplicate_faces", "components", "boundary", "nonmanifold_edges",
+                        "nonmanifold_vertices", "winding", "genus"})
+#: what the commands that need a closed genus-0 mesh add to a repairable topology error
+REPAIR_HINT = "fix: `imd repair IN -o FIXED.ply` rebuilds it as one closed genus-0 mesh"
+
+
 @contextlib.contextmanager
-def user_errors():
+def user_errors(repair_hint: str | None = REPAIR_HINT):
     """Turn input problems into one stderr line and exit 2; anything else into one line and exit 1.
 
+    A topology problem that `imd repair` fixes (:data:`REPAIRABLE`) ends with ``repair_hint`` (None: nothing).
     Set ``IMD_DEBUG=1`` to see the traceback of an unexpected error.
     """
     try:
@@ -34,7 +42,10 @@ def user_errors():
     except (UserError, ValueError, TypeError, OSError) as e:  # MeshIOError, MeshTopologyError are ValueErrors
         if os.environ.get("IMD_DEBUG"):
             raise
-        fail(str(e) or type(e).__name__, 2)
+        message = str(e) or type(e).__name__
+        if repair_hint and getattr(e, "test", None) in REPAIRABLE:
+            message += f"; {repair_hint}"
+        fail(message, 2)
     except RuntimeError as e:  # ParametrizationError and friends: the input could not be processed
         if os.environ.get("IMD_DEBUG"):
             raise
@@ -43,6 +54,24 @@ def user_errors():
         fail("out of memory: the mesh is too large for this machine (decimate it first)", 2)
     except KeyboardInterrupt:
         fail("interrupted", 130)
+
+
+def check_device(device: str) -> str:
+    """Refuse a ``--device`` other than ``cpu``, ``cuda`` or ``cuda:N`` of this machine, in one line (torch's own
+    error lists every device type it knows)."""
+    import re
+
+    if not re.fullmatch(r"cpu|cuda(:[0-9]+)?", device):
+        raise UserError(f"--device must be cpu, cuda or cuda:N, got {device!r}")
+    if device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise UserError(f"--device {device} requested but no GPU is available")
+        n = torch.cuda.device_count()
+        if ":" in device and int(device.split(":")[1]) >= n:
+            raise UserError(f"--device {device}: this machine has {n} GPU{'s' if n > 1 else ''} (cuda:0..cuda:{n - 1})")
+    return device
 
 
 def check_output_path(inp: Path, out: Path, allowed_suffixes: tuple[str, ...] | None = None) -> Path:

@@ -6,7 +6,15 @@ from pathlib import Path
 
 import typer
 
-from ._common import Stages, check_distinct_outputs, check_output_path, user_errors, write_json_atomic
+from ._common import (
+    REPAIR_HINT,
+    Stages,
+    check_device,
+    check_distinct_outputs,
+    check_output_path,
+    user_errors,
+    write_json_atomic,
+)
 
 
 def denoise_command(
@@ -17,7 +25,7 @@ def denoise_command(
     connectivity: str = typer.Option("original", "--connectivity", help="original|icosphere."),
     render: Path = typer.Option(None, "--render", help="Write a before/after PNG here."),
     gt: Path = typer.Option(None, "--gt", help="Ground-truth mesh (same connectivity) for errors + heat map."),
-    device: str = typer.Option("cpu", "--device", help="cpu|cuda."),
+    device: str = typer.Option("cpu", "--device", help="cpu|cuda|cuda:N."),
     report: Path = typer.Option(None, "--report", help="Write timings and statistics as JSON."),
     threads: int = typer.Option(None, "--threads", help="torch CPU threads (default: torch's)."),
     seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
@@ -43,7 +51,7 @@ def denoise_command(
     from rich.console import Console
 
     console = Console(stderr=True)
-    with user_errors():
+    with user_errors(None if repair else REPAIR_HINT.replace("fix: ", "fix: pass --repair, or ")):
         import numpy as np
         import torch
 
@@ -58,8 +66,7 @@ def denoise_command(
         if refine is not None and refine < 0:
             raise ValueError(f"--refine must be >= 0, got {refine}")
         guided = _guided_options(transfer, strength, sigma_n, sigma_g, normal_iters)
-        if device.startswith("cuda") and not torch.cuda.is_available():
-            raise ValueError("--device cuda requested but no GPU is available")
+        check_device(device)
         if r is not None and not 1 <= r <= 8:
             raise ValueError(f"-r must be in 1..8, got {r}")
         if threads is not None:

@@ -27,7 +27,7 @@ def repair_command(
     from rich.table import Table
 
     console = Console(stderr=True)
-    with user_errors():
+    with user_errors(repair_hint=None):
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
         from sphparam.repair import repair
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import shutil
 import warnings
 from pathlib import Path
 
 import typer
 
-from ._common import user_errors
+from ._common import UserError, check_device, user_errors
 
 
 def _levels(text: str) -> tuple[float, ...]:
@@ -15,9 +17,29 @@ def _levels(text: str) -> tuple[float, ...]:
         levels = tuple(float(x) for x in text.split(","))
     except ValueError:
         raise ValueError(f"--noise must be comma-separated numbers, got {text!r}") from None
-    if not levels or min(levels) < 0:
-        raise ValueError(f"--noise levels must be >= 0, got {text!r}")
+    if not levels or not all(math.isfinite(b) and b >= 0 for b in levels):
+        raise ValueError(f"--noise levels must be finite and >= 0, got {text!r}")
     return levels
+
+
+def _check_numbers(**options) -> None:
+    """Refuse, in one line naming the option, a number outside its range: ``name=(value, low)`` asks for
+    ``value >= low``, or ``value > low`` when ``low`` is given as a string; a float must also be finite."""
+    for name, (value, low) in options.items():
+        flag = "--" + name.replace("_", "-") if len(name) > 1 else "-" + name
+        strict = isinstance(low, str)
+        bound = float(low) if strict else low
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UserError(f"{flag} must be a finite number, got {value}")
+        if value < bound or (strict and value <= bound):
+            raise UserError(f"{flag} must be {'>' if strict else '>='} {low}, got {value}")
+
+
+def _remove_if_empty(folder: Path) -> None:
+    """Remove a folder this command made (the run folder or a new parent) if the run failed before writing
+    anything but temporary files."""
+    if folder.is_dir() and not any(f.is_file() and not f.name.endswith(".tmp") for f in folder.rglob("*")):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def train_command(
@@ -58,16 +80,30 @@ def train_command(
 
     console = Console()
     with user_errors():
-        import torch
-
+        from imdnet.models import ARCHS
         from imdnet.training import TrainConfig, train
 
-        if device.startswith("cuda") and not torch.cuda.is_available():
-            raise ValueError("--device cuda requested but no GPU is available")
+        # every option is checked before anything is read or made: a refused run leaves no folder behind
+        _check_numbers(r=(r, 1), epochs=(epochs, 1), batch_size=(batch_size, 1), lr=(lr, "0"), alpha=(alpha, 0),
+                       normal_weight=(normal_weight, 0), samples_per_shape=(samples_per_shape, 1), seed=(seed, 0),
+                       max_steps_per_epoch=(max_steps, 0))
+        if r > 8:
+            raise UserError(f"-r must be in 1..8, got {r}")
+        check_device(device)
         try:
             w = tuple(int(x) for x in widths.split(","))
         except ValueError:
             raise ValueError(f"--widths must be comma-separated integers, got {widths!r}") from None
+        if min(w) < 1:
+            raise UserError(f"--widths must be positive integers, got {widths!r}")
+        if arch not in ARCHS:
+            raise UserError(f"--arch must be one of {', '.join(ARCHS)}, got {arch!r}")
+        if param_source not in ("clean", "noisy"):
+            raise ValueError(f"--param-source must be clean or noisy, got {param_source!r}")
+        if out.exists() and not out.is_dir():
+            raise UserError(f"-o {out} is a file, expected a run folder (a new one, or a run's to --resume)")
+        if init is not None and not init.is_file():
+            raise UserError(f"--init {init}: no such model file")
         if (out / "last" / "state.json").exists() and not resume:
             raise ValueError(f"{out} already holds a run: pass --resume to continue it, or choose a new --out")
         local = int(os.environ.get("LOCAL_RANK", "0"))
@@ -81,8 +117,7 @@ def train_command(
                           max_steps_per_epoch=max_steps, param_source=param_source,
                           init=str(init) if init is not None else "",
                           val_shapes=[n for n in val_shapes.split(",") if n])
-        if param_source not in ("clean", "noisy"):
-            raise ValueError(f"--param-source must be clean or noisy, got {param_source!r}")
+        cfg.model()  # the architecture's own checks (e.g. -r too small for the number of --widths)
 
         def progress(ev):
             if "val" in ev:
@@ -96,11 +131,20 @@ def train_command(
                 console.print(f"  epoch {ev['epoch']} step {ev['step']}/{ev['steps']} loss {ev['loss']:.4g} "
                               f"({ev['samples_per_s']:.2f} samples/s)", highlight=False)
 
-        with warnings.catch_warnings():  # a library warning becomes one line on stderr, no source excerpt
-            warnings.showwarning = lambda message, *_a, **_k: typer.echo(f"warning: {message}", err=True)
-            state = train(cfg, resume=resume, progress=progress)
+        made = next((q for q in reversed([out, *out.parents]) if not q.exists()), None)  # the top folder train makes
+        try:
+            with warnings.catch_warnings():  # a library warning becomes one line on stderr, no source excerpt
+                warnings.showwarning = lambda message, *_a, **_k: typer.echo(f"warning: {message}", err=True)
+                state = train(cfg, resume=resume, progress=progress)
+        except BaseException:
+            if made is not None:
+                _remove_if_empty(made)
+            raise
+    best = out / "best.safetensors"
+    model_line = f"model: {best}" if best.is_file() else \
+        f"no best.safetensors (no validation loss was computed or finite); the last checkpoint is {out / 'last'}"
     console.print(f"done: {state['epoch'] + 1} epochs, best val loss {state['best_val']:.4g}, "
-                  f"{state['seconds']:.0f} s of training; model: {out / 'best.safetensors'}")
+                  f"{state['seconds']:.0f} s of training; {model_line}")
 
 
 def eval_command(

@@ -22,7 +22,8 @@ EXPECTED = {
     "garbage.obj": (2, "no triangles"),
     "garbage.ply": (2, "cannot parse"),
     "garbage.stl": (2, "no triangles|cannot parse|truncated or corrupted"),
-    "truncated.ply": (2, "cannot parse|no triangles"),
+    "truncated.ply": (2, "truncated ply file: the header says 162 vertices and 320 faces"),
+    "truncated_ascii.ply": (2, "truncated ply file: the header says 320 faces, the file has 300"),
     "truncated.stl": (2, "truncated"),
     "nan.obj": (2, "nan|finite"),
     "inf.obj": (2, "nan|finite|inf"),
@@ -41,6 +42,16 @@ EXPECTED = {
     "inward.obj": (0, "inward"),
     "scale_1e30.ply": (0, ""),
     "scale_1e-30.ply": (0, ""),
+    # issue 21: OBJ details that must read exactly as the plain file (icosphere_mesh(2): 162 vertices, 320 faces)
+    "bom_crlf.obj": (0, ""),
+    "tabs_comments_vn_vt.obj": (0, ""),
+    "colours.obj": (0, ""),
+    "relative_index.obj": (0, ""),
+    "unreferenced_first.obj": (0, ""),
+    "index_zero.obj": (2, r"line 168: face index 0 is invalid: obj indices start at 1"),
+    "index_out_of_range.obj": (2, r"line 166: face index 173 is out of range: the file has 162 vertices \(1\.\.162\)"),
+    "scale_1e200.ply": (2, r"coordinates too large \(largest \|coordinate\| 1\.2e\+200"),
+    "scale_1e-200.ply": (2, "coordinates too small"),
 }
 
 # `imd repair` rebuilds every input that encloses a volume, so it fixes the topology cases the other commands
@@ -70,6 +81,42 @@ def obj(path, V, F, polys=None):
     lines = [f"v {float(x)!r} {float(y)!r} {float(z)!r}" for x, y, z in V]
     lines += ["f " + " ".join(str(i + 1) for i in f) for f in (polys if polys is not None else F)]
     path.write_text("\n".join(lines) + "\n")
+
+
+def obj_variants(V, F) -> dict[str, bytes]:
+    """The sphere as OBJ files with a BOM, CRLF, tabs, comments, normals / texture coordinates, colours, relative
+    indices, a leading unreferenced vertex: each must read exactly as the plain file (the last one with one vertex
+    more, first)."""
+    vs = [f"{float(x)!r} {float(y)!r} {float(z)!r}" for x, y, z in V]
+    fs = [" ".join(str(i + 1) for i in f) for f in F]
+    plain = [f"v {v}" for v in vs] + [f"f {f}" for f in fs]
+    out = {"bom_crlf.obj": b"\xef\xbb\xbf" + ("\r\n".join(plain) + "\r\n").encode()}
+    rows = ["# exported by a hostile tool", "mtllib none.mtl", "o sphere", "g part"]
+    for k, v in enumerate(vs):
+        rows += [f"\tv\t{v.replace(' ', chr(9))}   # vertex {k + 1}", "vn 0 0 1", "vt 0.5 0.5"]
+    rows += ["usemtl skin", "s off"]
+    rows += ["f " + " ".join(f"{i + 1}/{i + 1}/{i + 1}" if k % 2 else f"{i + 1}//{i + 1}" for i in f) + "\t# a face"
+             for k, f in enumerate(F)]
+    out["tabs_comments_vn_vt.obj"] = ("\n".join(rows) + "\n# end\n").encode()
+    out["colours.obj"] = ("\n".join([f"v {v} 0.5 0.25 1.0" for v in vs] + [f"f {f}" for f in fs]) + "\n").encode()
+    # every face written right after the vertices it uses, with indices counted back from the last vertex so far
+    rows, written = [], 0
+    for f in F:
+        while written <= f.max():
+            rows.append(f"v {vs[written]}")
+            written += 1
+        rows.append("f " + " ".join(str(i - written) for i in f))
+    out["relative_index.obj"] = ("\n".join(rows) + "\n").encode()
+    out["unreferenced_first.obj"] = ("\n".join(["v 9.0 9.0 9.0"] + [f"v {v}" for v in vs]
+                                               + ["f " + " ".join(str(i + 2) for i in f) for f in F]) + "\n").encode()
+    return out
+
+
+def ply_ascii(V, F) -> bytes:
+    head = (f"ply\nformat ascii 1.0\nelement vertex {len(V)}\nproperty double x\nproperty double y\n"
+            f"property double z\nelement face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n")
+    rows = [f"{float(x)!r} {float(y)!r} {float(z)!r}" for x, y, z in V] + [f"3 {a} {b} {c}" for a, b, c in F]
+    return (head + "\n".join(rows) + "\n").encode()
 
 
 def off(path, V, F):
@@ -169,6 +216,17 @@ def main() -> None:
     obj(BAD / "inward.obj", V, F[:, ::-1])
     (BAD / "scale_1e30.ply").write_bytes(ply_binary(V * 1e30, F))
     (BAD / "scale_1e-30.ply").write_bytes(ply_binary(V * 1e-30, F))
+    (BAD / "scale_1e200.ply").write_bytes(ply_binary(V * 1e200, F))
+    (BAD / "scale_1e-200.ply").write_bytes(ply_binary(V * 1e-200, F))
+    for name, data in obj_variants(V, F).items():
+        (BAD / name).write_bytes(data)
+    Fz0 = F.copy()
+    Fz0[5, 0] = -1  # written as index 0 (line 162 + 6)
+    obj(BAD / "index_zero.obj", V, Fz0)
+    Fr = F.copy()
+    Fr[3, 1] = len(V) + 10  # written as 173 (line 162 + 4)
+    obj(BAD / "index_out_of_range.obj", V, Fr)
+    (BAD / "truncated_ascii.ply").write_bytes(ply_ascii(V, F)[: -sum(len(f"3 {a} {b} {c}\n") for a, b, c in F[-20:])])
     missing = set(EXPECTED) - {p.name for p in BAD.iterdir()}
     if missing:
         raise SystemExit(f"not generated: {sorted(missing)}")
