@@ -1,7 +1,8 @@
-"""`imd dataset build` and `imd dataset synth`."""
+"""`imd dataset build`, `imd dataset synth` and `imd dataset cad`."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
@@ -92,3 +93,60 @@ def synth_command(
                 raise ValueError(f"--vertices must be an integer, got {vertices!r}") from None
         paths = synth_dataset(n, out, seed=seed, kinds=chosen, n_vertices=n_vertices)
     typer.echo(f"{len(paths)} shapes in {out}")
+
+
+@dataset_app.command("cad")
+def cad_command(
+    src: Path = typer.Argument(..., metavar="SRC", help="Folder of CAD parts (manifest.json items, else every mesh "
+                               "file)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder (created; existing outputs are kept)."),
+    vertices: str = typer.Option("15000", "--vertices", metavar="N[,N...]", help="Approximate vertex counts of the "
+                                 "remeshed parts, comma-separated, each 1000-200000; one file per part and count."),
+    workers: int = typer.Option(1, "--workers", help="Parallel processes."),
+) -> None:
+    """Remesh raw CAD parts into regular isotropic triangulations (OUT/{stem}_{N}.ply) and write the fixed
+    train/validation split with each part's provenance to OUT/split.json.
+
+    Resumable: outputs already in OUT are kept, every file is written atomically. Failures are recorded with
+    their reason and skipped.
+    """
+    from rich.console import Console
+
+    console = Console()
+    with user_errors():
+        from imdnet.shapes import CAD_VERTEX_RANGE, prepare_cad
+
+        lo, hi = CAD_VERTEX_RANGE
+        try:
+            counts = [int(x) for x in vertices.split(",")]
+        except ValueError:
+            raise ValueError(f"--vertices must be comma-separated integers, got {vertices!r}") from None
+        bad = [n for n in counts if not lo <= n <= hi]
+        if bad:
+            raise ValueError(f"--vertices must be in {lo}..{hi}, got {bad[0]}")
+        if len(set(counts)) != len(counts):
+            raise ValueError(f"--vertices must be distinct, got {vertices!r}")
+        if workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
+
+        def progress(done, total, row):
+            mark = {"remeshed": "remeshed", "skipped": "kept", "failed": "FAILED"}[row["status"]]
+            made = ", ".join(f"{nv} vertices, min angle {a:.1f}°"
+                             for nv, a in zip(row["vertices_out"], row["min_angle"]) if nv is not None)
+            extra = f": {row['reason']}" if row["status"] == "failed" else ""
+            console.print(f"[{done}/{total}] {mark} {row['name']}{f' ({made})' if made else ''}{extra}",
+                          highlight=False)
+
+        parts = prepare_cad(src, out, n_vertices=counts, workers=workers, progress=progress)
+    split = out / "split.json"
+    n = {s: sum(1 for p in parts if p["status"] == s) for s in ("remeshed", "skipped", "failed")}
+    angles = [a for p in parts for a in p["min_angle"] if a is not None]
+    worst = f"; smallest angle {min(angles):.1f}°" if angles else ""
+    console.print(f"{n['remeshed']} remeshed, {n['skipped']} kept, {n['failed']} failed{worst}", highlight=False)
+    info = json.loads(split.read_text())
+    console.print(f"split (seed {info['seed']}): {len(info['train'])} train, {len(info['val'])} validation → {split}",
+                  highlight=False)
+    if n["failed"]:
+        first = next(p for p in parts if p["status"] == "failed")
+        fail(f"{n['failed']} of {len(parts)} parts failed (listed in {split}); first: {first['name']}: "
+             f"{first['reason']}")
