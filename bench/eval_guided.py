@@ -1,22 +1,24 @@
 """Does the default `imd denoise` beat the classical filters in the user's own connectivity?
 
 The acceptance table of the guided transfer: on the model's validation shared meshes (its `val_shapes` that are in
-`../shared/data/meshes`) and on procedural CAD parts (`imdnet.shapes.cad_shape`, isotropically remeshed to about
-15k vertices, seeds 1001.. which no training set of the project uses), at every noise level b (Gaussian along the
-normals, σ = b · mean edge length, the noise of `imd bench`: `imdnet.benchmark.noisy_copy`, seed 0), compare
+`../shared/data/meshes`), on procedural CAD parts (`imdnet.shapes.cad_shape`, isotropically remeshed to about
+15k vertices, seeds 1001.. which no training set of the project uses) and, with --real-cad DIR, on the
+validation parts of the real CAD parts that `imd dataset cad` prepared in DIR (its `split.json`), at every noise
+level b (Gaussian along the normals, σ = b · mean edge length, the noise of `imd bench`:
+`imdnet.benchmark.noisy_copy`, seed 0), compare
   noisy       the input;
   imd         `imdnet.denoise.run` with its defaults (the "guided" transfer, strength measured on the input);
   normals     the previous default transfer ("normals", 3 iterations), same network pass;
   bnf, gnf    the project's bilateral and guided normal filters with their published defaults;
 scored against the clean mesh: E_θ (mean face-normal angle, degrees), E_D (mean vertex distance) and the
 two-sided Hausdorff distance (`sphparam.hausdorff`, surface-sampled), both relative to the bounding-box
-diagonal. Meshes are normalised (bbox diagonal 1)
-first. Prints one row per (mesh, b), then the means per group and b with the verdicts of the acceptance:
-mean E_θ of imd ≤ BNF and ≤ GNF; on the CAD parts ≤ 0.8 × the better of the two; never above the noisy input on
-any mesh; mean E_D at most 10 % above the better classical filter's.
+diagonal. Meshes are normalised (bbox diagonal 1) first. Prints one row per (mesh, b), then the means per group
+and b with the verdicts of the acceptance: mean E_θ of imd ≤ BNF and ≤ GNF; on the CAD parts (procedural and
+real) ≤ 0.8 × the better of the two; never above the noisy input on any mesh; mean E_D at most 10 % above the
+better classical filter's.
 
 Usage: python bench/eval_guided.py [--levels 0.1,0.2,0.5] [--cad 10] [--cad-vertices 15000] [--shapes a,b]
-                                   [--cache DIR]
+                                   [--real-cad DIR] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -69,6 +71,16 @@ def shapes(args, info) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 save_mesh(path, V, F)
         out.append(("cad", name, V, F))
+    if args.real_cad:
+        root = Path(args.real_cad)
+        split = json.loads((root / "split.json").read_text())
+        n = args.cad_vertices if args.cad_vertices in split["vertices"] else split["vertices"][0]
+        for part in split["val"]:
+            path = root / f"{Path(part).stem}_{n}.ply"
+            if path.exists():
+                out.append(("real cad", Path(part).stem, *load_mesh(path)))
+            else:
+                print(f"note: {path.name} is missing (its remeshing failed?): skipped")
     return out
 
 
@@ -80,6 +92,7 @@ def main():
     ap.add_argument("--cad-vertices", type=int, default=15000)
     ap.add_argument("--shapes", default="", help="comma-separated shared mesh names (default: the model's "
                                                  "val_shapes)")
+    ap.add_argument("--real-cad", default="", help="folder made by `imd dataset cad` (its validation parts)")
     ap.add_argument("--cache", default="", help="folder for the CAD parts and the noisy copies' spherical maps")
     args = ap.parse_args()
     model, info = load_model(args.model)
@@ -117,7 +130,7 @@ def main():
           + " | ".join(f"E_D {m}" for m in METHODS[1:]) + " | Hausdorff imd / best classical | imd ≤ BNF, GNF "
           "| imd ≤ 0.8 × better (CAD) | imd below noisy, every mesh | E_D imd ≤ 1.1 × better classical |")
     print("|" + "---|" * (9 + 2 * len(METHODS)))
-    for group in ("shared", "cad", "all"):
+    for group in ("shared", "cad", "real cad", "all"):
         for b in levels:
             sel = [r for r in rows if r["b"] == b and group in ("all", r["group"])]
             if not sel:
@@ -128,7 +141,7 @@ def main():
             ed_better = ed["bnf"] if et["bnf"] <= et["gnf"] else ed["gnf"]
             up = [r["mesh"] for r in sel if r["E_theta"]["imd"] >= r["E_theta"]["noisy"]]
             ratio = f"{et['imd'] / better:.2f}× ({'yes' if et['imd'] <= 0.8 * better else 'no'})" \
-                if group == "cad" else "—"
+                if group in ("cad", "real cad") else "—"
             print(f"| {group} | {b:g} | {len(sel)} | " + " | ".join(f"{et[m]:.2f}" for m in METHODS) + " | "
                   + " | ".join(f"{ed[m]:.2e}" for m in METHODS[1:])
                   + f" | {np.mean([r['H_imd'] for r in sel]):.2e} / {np.mean([r['H_best'] for r in sel]):.2e} "

@@ -24,8 +24,10 @@ True
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 from scipy import sparse
 
@@ -328,8 +330,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     n = len(X)
     ring = (face_adjacency(F, n, "vertex") + sparse.identity(len(F), format="csr")).tocsr()
     ring.sort_indices()
-    rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices
-    counts = np.diff(ring.indptr)
+    rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices.astype(np.int64)
     edge = face_adjacency(F, n, "edge")
     guidance = np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
     if noise is not None:
@@ -351,16 +352,9 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
             break
         fixed = 0.5 * doublearea(Y, F)[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1)
                                                       / sigma_c**2) * guidance  # (nnz,)
-        W = sparse.csr_matrix((fixed.copy(), cols, ring.indptr), shape=ring.shape)
         for t in range(normal_iters):
             width = sigma_n if sigma_n == np.inf else max(sigma_n_min, sigma_n * decay**t)
-            if width != np.inf:  # |n_i - n_j|² = 2 - 2 n_i·n_j for unit normals, summed per coordinate
-                dot = np.zeros(len(cols))
-                for c in np.ascontiguousarray(N.T):
-                    dot += np.repeat(c, counts) * c[cols]
-                W.data = fixed * np.exp((dot - 1.0) / width**2)
-            S = W @ N
-            N = np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, _unit_rows(S), N)
+            N = _normal_step(ring.indptr, cols, fixed, N, 0.0 if width == np.inf else 1.0 / width**2)
             done += 1
             if noise is not None and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
                 Z = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
@@ -371,6 +365,32 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         if noise is not None and residual(Y) >= stop:
             break
     return Filtered(Y, done, residual(Y))
+
+
+@nb.njit(cache=True)
+def _normal_step(indptr, cols, fixed, N, inv_width2):
+    """One normal iteration: ``n_i <- normalize(sum_j fixed_ij exp((n_i·n_j - 1) / width²) n_j)`` over the CSR
+    pattern ``(indptr, cols)`` (``exp(-|n_i - n_j|² / 2 width²)`` for unit normals; ``inv_width2 = 0`` drops
+    the term); a face whose sum vanishes keeps its normal."""
+    out = np.empty_like(N)
+    for i in range(len(indptr) - 1):
+        a0, a1, a2 = N[i, 0], N[i, 1], N[i, 2]
+        s0 = s1 = s2 = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = cols[p]
+            b0, b1, b2 = N[j, 0], N[j, 1], N[j, 2]
+            w = fixed[p]
+            if inv_width2 != 0.0:
+                w *= math.exp((a0 * b0 + a1 * b1 + a2 * b2 - 1.0) * inv_width2)
+            s0 += w * b0
+            s1 += w * b1
+            s2 += w * b2
+        norm = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        if norm > 0.0:
+            out[i, 0], out[i, 1], out[i, 2] = s0 / norm, s1 / norm, s2 / norm
+        else:
+            out[i, 0], out[i, 1], out[i, 2] = a0, a1, a2
+    return out
 
 
 def _mean_angle(V: np.ndarray, F: np.ndarray, G: np.ndarray) -> float:

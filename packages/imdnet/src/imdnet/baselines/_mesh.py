@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import numbers
 
+import numba as nb
 import numpy as np
 from scipy import sparse
 
@@ -314,29 +315,48 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
     >>> bool(np.ptp(X[:, 2]) < 1e-6), bool(np.allclose(X[:, :2], V[:, :2]))
     (True, True)
     """
-    n = V.shape[0]
-    m = F.shape[0]
     X = np.array(V, dtype=np.float64, copy=True)
     if iterations == 0:
         return X
-    # sum_f n_f (n_f . (c_f - x_i)) = sum_f n_f (n_f . c_f) - (sum_f n_f n_f^T) x_i: the 3x3 part is fixed
+    n = len(X)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    N = np.ascontiguousarray(N, dtype=np.float64)
     deg = np.bincount(F.ravel(), minlength=n).astype(np.float64)  # (n,) faces per vertex, with multiplicity
     inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
-    faces = np.repeat(np.arange(m), 3)
-    avg = sparse.csr_matrix((inv[F.ravel()], (F.ravel(), faces)), shape=(n, m))  # (n, m) mean over F(i)
-    centroid = sparse.csr_matrix((np.full(3 * m, 1.0 / 3.0), (faces, F.ravel())), shape=(m, n))  # (m, n)
-    Q = (avg @ (N[:, :, None] * N[:, None, :]).reshape(m, 9)).reshape(n, 3, 3)  # (n, 3, 3)
-    keep = None if movable is None else ~np.asarray(movable, dtype=bool)
+    if movable is not None:
+        inv[~np.asarray(movable, dtype=bool)] = 0.0
+    limit = -1.0
     if tol is not None:
         i, j = vertex_adjacency(F, n).nonzero()
-        tol = tol * float(np.linalg.norm(X[i] - X[j], axis=1).mean()) if i.size else 0.0
-    for _ in range(iterations):
-        C = centroid @ X  # (m, 3) face centroids
-        b = avg @ (N * np.einsum("fk,fk->f", N, C)[:, None])  # (n, 3)
-        step = b - np.einsum("ijk,ik->ij", Q, X)
-        if keep is not None:
-            step[keep] = 0.0
-        X += step
-        if tol is not None and np.einsum("ij,ij->i", step, step).max() <= tol * tol:
-            break
+        limit = (tol * float(np.linalg.norm(X[i] - X[j], axis=1).mean())) ** 2 if i.size else 0.0
+    _vertex_iterations(X, F, N, inv, int(iterations), limit)
     return X
+
+
+@nb.njit(cache=True)
+def _vertex_iterations(X, F, N, inv, iterations, limit):
+    """The iterations of :func:`vertex_update` in place on ``X``; ``inv`` is 1 / (faces per vertex), 0 for a
+    vertex that stays; stops after an iteration whose largest squared step is ``<= limit`` (never if < 0)."""
+    acc = np.empty_like(X)
+    for _ in range(iterations):
+        acc[:] = 0.0
+        for f in range(len(F)):
+            a, b, c = F[f, 0], F[f, 1], F[f, 2]
+            n0, n1, n2 = N[f, 0], N[f, 1], N[f, 2]
+            c0 = (X[a, 0] + X[b, 0] + X[c, 0]) / 3.0
+            c1 = (X[a, 1] + X[b, 1] + X[c, 1]) / 3.0
+            c2 = (X[a, 2] + X[b, 2] + X[c, 2]) / 3.0
+            for v in (a, b, c):
+                d = n0 * (c0 - X[v, 0]) + n1 * (c1 - X[v, 1]) + n2 * (c2 - X[v, 2])
+                acc[v, 0] += n0 * d
+                acc[v, 1] += n1 * d
+                acc[v, 2] += n2 * d
+        largest = 0.0
+        for v in range(len(X)):
+            s0, s1, s2 = acc[v, 0] * inv[v], acc[v, 1] * inv[v], acc[v, 2] * inv[v]
+            X[v, 0] += s0
+            X[v, 1] += s1
+            X[v, 2] += s2
+            largest = max(largest, s0 * s0 + s1 * s1 + s2 * s2)
+        if largest <= limit:
+            break
