@@ -1,22 +1,31 @@
-"""Calibrate the guided transfer's strength rule (`imdnet.guided.STRENGTH_TABLE`) and noise curve.
+"""Calibrate the guided transfer's rules (`imdnet.guided.STRENGTH_TABLE`, `imdnet.guided.CREASE_ANGLE`).
 
-Only shapes the default model was trained on, never its validation shapes: by default the training shared meshes
-max_planck, homer, fish, bumpy_cube and the procedural CAD parts `cad_shape(2001..)` (seeds that no evaluation
-uses; `bench/eval_guided.py` scores seeds 1001..). For every shape and noise level b (the noise of `imd bench`),
-the noisy copy goes through the network once (`imdnet.denoise.run`, its spherical map cached with --cache); then
-`imdnet.guided.guided_filter` runs, with the network's face guidance, for every grid point (sigma_g, sigma_n,
-decay, rounds) and every iteration count per round of `imdnet.guided.CHECKPOINTS` up to --max-iters; each
-result is scored by E_θ against the clean mesh, and its residual (RMS displacement along the normals / the
-estimated noise) is recorded.
-A rule (grid point, stopping ratio, iteration cap) picks, per cell, the first checkpoint whose residual reaches
-the ratio (else the cap).
-Prints, per b:
-  the mean `offset_ratio` of the noisy copies (what `estimate_noise` maps to b through its `_NOISE_CURVE`);
-  the best rules by the mean of E_θ / (the cell's best E_θ over all grid points and checkpoints), the CAD parts
-  and the shared meshes weighing half each, so that CAD parts (a few degrees) and scans (tens) count the same.
+Only shapes that no evaluation uses: the default model's training shared meshes max_planck, homer, fish,
+bumpy_cube; procedural CAD parts `cad_shape(2001..)` (`bench/eval_guided.py` scores seeds 1001..); and, with
+--real-cad DIR (a folder made by `imd dataset cad`), the real CAD parts of `CALIBRATION_PARTS`, all on the
+*training* side of its split. For every shape and noise level b (the noise of `imd bench`) the noisy copy goes
+through the network once (`imdnet.denoise.run`, its spherical map cached with --cache); then
+`imdnet.guided.guided_filter` runs with the network's face guidance for
+  crease family: constant widths on the normals (`SIGMA_N`, decay 1) and on the guidance (`SIGMA_G`), 1 or 2
+                 rounds, each round stopped after each count of `ITERS`;
+  patch family:  patch guidance only (`SIGMA_P`), 1 to 3 rounds of each count of `ITERS`;
+  smooth rule:   `imdnet.guided.strength(b, "smooth")` with its stopping rule (the rows kept from the previous
+                 calibration, docs/experiments.md);
+each result scored by E_θ against the clean mesh, with its residual (RMS displacement along the normals / the
+estimated noise) and its `median_dihedral`; beside them the project's BNF and GNF. Records go to --records
+(resumable).
 
-Usage: python bench/calibrate_guided.py [--levels 0.1,0.2,0.3,0.5] [--shapes a,b] [--cad 8]
-                                        [--cad-vertices 15000] [--max-iters 64] [--cache DIR]
+Prints per b, with each group's ratio mean E_θ / mean E_θ of the better classical filter (shared meshes,
+procedural CAD, real CAD):
+  the best crease rules for the two CAD groups (smallest of the larger of their ratios); a crease-family rule
+  stops at the first count of ITERS whose residual reaches its ratio `stop` (else at the cap): an approximation of
+  the filter's stopping rule, which checks at `imdnet.guided.CHECKPOINTS`;
+  the best rules for the shared meshes;
+  the switch of `imdnet.guided.adaptive_filter` between the table's crease and smooth rules (the table's rows
+  at b) for thresholds on the median angle of the crease result.
+
+Usage: python bench/calibrate_guided.py --records FILE [--levels 0.1,0.2,0.5] [--shapes a,b] [--cad 4]
+                                        [--cad-vertices 15000] [--real-cad DIR] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -24,107 +33,202 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 from _noisy import noisy_map
 from eval_guided import SHARED, normalised
 
+from imdnet.baselines import bilateral_normal_filter, guided_normal_filter
 from imdnet.benchmark import noisy_copy
 from imdnet.denoise import run
-from imdnet.guided import CHECKPOINTS, estimate_noise, face_guidance, guided_filter, offset_ratio
+from imdnet.guided import (
+    STRENGTH_TABLE,
+    estimate_noise,
+    face_guidance,
+    guided_filter,
+    median_dihedral,
+    strength,
+)
 from imdnet.metrics import angular_error
 from imdnet.noise import _mean_edge_length, vertex_normals
 from imdnet.shapes import cad_shape
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
 
-SIGMA_G = (0.25, np.inf)
-SIGMA_N = (0.35, 0.5, 0.7)
-DECAY = (0.9, 0.95, 1.0)
-ROUNDS = (1, 2, 3)
-STOPS = (0.8, 0.85, 0.9, 0.95, 1.0, 1.1, np.inf)
-CAPS = (16, 32, 64)
+SIGMA_N = (0.15, 0.2, 0.25, 0.35)
+SIGMA_G = (0.15, 0.3, np.inf)
+SIGMA_P = (0.2, 0.25, 0.35)
+ITERS = (5, 10, 20, 40)
+STOPS = (0.8, 0.9, 1.0, 1.1, np.inf)
+THRESHOLDS = (1.0, 1.5, 1.8, 2.0, 2.5, 3.0)
+#: Real CAD parts of the calibration (stems of `imd dataset cad` outputs; training side of the split), a spread
+#: over the source collections.
+CALIBRATION_PARTS = (
+    "abb_abb_irb4400_support__meshes__irb4400l_30_243__visual__link_6",
+    "abbexp_abb_irb52_support__meshes__irb52_7_145__visual__link_2",
+    "abbexp_abb_irb6650s_support__meshes__irb6650s_125_350__visual__link_4",
+    "abbexp_abb_irb6700_support__meshes__irb6700_200_260__visual__link_2",
+    "exrobotdata_robots__allegro_hand_description__meshes__link_12.0_right",
+    "exrobotdata_robots__bolt_description__meshes__stl__bolt_upper_leg_left_side",
+    "exrobotdata_robots__pr2_description__meshes__base_v0__caster",
+    "exrobotdata_robots__tiago_description__meshes__torso__torso_lift_without_arm",
+    "kortex_kortex_description__arms__gen3_lite__6dof__meshes__arm_link",
+    "kuka_kuka_kr10_support__meshes__kr10r1420__visual__link_6",
+)
+TARGET = {"shared": 1.0, "cad": 0.8, "real cad": 0.8}
 
 
-def records(noisy, F, V, G, max_iters):
-    """{(sigma_g, sigma_n, decay, rounds): [(k, residual, E_θ), ...]}, k normal iterations per round at the
-    checkpoints up to ``max_iters``."""
-    b = estimate_noise(noisy, F)
-    sigma = b * _mean_edge_length(noisy, F)
+def records(noisy, F, V, G, b):
+    """{key: (E_θ, residual, median angle)} for every rule of the families (see the module docstring)."""
     Nv = vertex_normals(noisy, F)
+    sigma = b * _mean_edge_length(noisy, F)
+
+    def score(Y):
+        residual = float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - noisy, Nv) ** 2)) / sigma)
+        return float(angular_error(Y, V, F)), residual, median_dihedral(Y, F)
+
     out = {}
-    for sg, sn, decay, rounds in itertools.product(SIGMA_G, SIGMA_N, DECAY, ROUNDS):
-        rec = []
-        for k in (c for c in CHECKPOINTS if c <= max_iters):
-            X = guided_filter(noisy, F, G, sigma_n=sn, sigma_g=sg, decay=decay, normal_iters=k,
-                              rounds=rounds).vertices
-            residual = float(np.sqrt(np.mean(np.einsum("ij,ij->i", X - noisy, Nv) ** 2)) / sigma) if sigma else 0.0
-            rec.append((k, residual, float(angular_error(X, V, F))))
-        out[(sg, sn, decay)] = rec
+    for sg, sn in itertools.product(SIGMA_G, SIGMA_N):
+        common = {"sigma_n": sn, "sigma_n_min": sn, "sigma_g": sg, "decay": 1.0}
+        for k in ITERS:
+            one = guided_filter(noisy, F, G, normal_iters=k, **common).vertices
+            out[f"n,{sn},{sg},{k},1"] = score(one)
+            out[f"n,{sn},{sg},{k},2"] = score(guided_filter(one, F, G, normal_iters=k, **common).vertices)
+    for sp, k in itertools.product(SIGMA_P, ITERS):
+        Y = noisy
+        for rounds in (1, 2, 3):
+            Y = guided_filter(Y, F, G, sigma_n=np.inf, sigma_g=np.inf, sigma_p=sp, normal_iters=k).vertices
+            out[f"p,{sp},{k},{rounds}"] = score(Y)
+    out["smooth"] = score(guided_filter(noisy, F, G, **strength(b, "smooth"), noise=b).vertices)
     return out
 
 
-def chosen(rec, stop, cap):
-    """E_θ of the rule (stopping ratio, cap) on one record."""
-    last = rec[0]
-    for k, residual, e in rec:
-        if k > cap:
-            break
-        last = (k, residual, e)
-        if residual >= stop:
-            break
-    return last[2]
+def crease_rules():
+    """{name: function(cell) -> (E_θ, median angle)} of the crease and patch families."""
+    rules = {}
+    for sn, sg, rounds, stop, cap in itertools.product(SIGMA_N, SIGMA_G, (1, 2), STOPS, ITERS):
+        def rule(cell, a=(sn, sg, rounds, stop, cap)):
+            for k in ITERS:
+                if k > a[4]:
+                    break
+                e, residual, angle = cell[f"n,{a[0]},{a[1]},{k},{a[2]}"]
+                if residual >= a[3]:
+                    break
+            return e, angle
+        rules[f"sigma_n {sn:g}, sigma_g {sg:g}, rounds {rounds}, stop {stop:g}, cap {cap}"] = rule
+    for sp, k, rounds in itertools.product(SIGMA_P, ITERS, (1, 2, 3)):
+        rules[f"sigma_p {sp:g}, iters {k}, rounds {rounds}"] = lambda cell, key=f"p,{sp},{k},{rounds}": cell[key][::2]
+    rules["smooth"] = lambda cell: cell["smooth"][::2]
+    return rules
+
+
+def _rule_name(p) -> str:
+    """The name in `crease_rules` of the rule with parameters ``p`` (a row of the table); "smooth" for a
+    narrowing schedule (decay < 1)."""
+    if p["decay"] < 1.0:
+        return "smooth"
+    if np.isfinite(p["sigma_p"]):
+        return f"sigma_p {p['sigma_p']:g}, iters {p['normal_iters']}, rounds {p['rounds']}"
+    return (f"sigma_n {p['sigma_n']:g}, sigma_g {p['sigma_g']:g}, rounds {p['rounds']}, stop {p['stop']:g}, "
+            f"cap {p['normal_iters']}")
+
+
+def meshes(args):
+    out = []
+    if (SHARED / "manifest.json").exists():
+        wanted = set(args.shapes.split(",")) if args.shapes else set()
+        out += [("shared", e["name"], lambda e=e: load_mesh(SHARED / e["file"]))
+                for e in json.loads((SHARED / "manifest.json").read_text()) if e["name"] in wanted]
+    out += [("cad", f"cad{2001 + k}", lambda k=k: cad_shape(2001 + k, n_vertices=args.cad_vertices))
+            for k in range(args.cad)]
+    if args.real_cad:
+        root = Path(args.real_cad)
+        split = json.loads((root / "split.json").read_text())
+        train = {Path(p).stem for p in split["train"]}
+        for stem in CALIBRATION_PARTS:
+            if stem not in train:
+                raise SystemExit(f"{stem} is not a training part of {root / 'split.json'}")
+            out.append(("real cad", stem, lambda p=root / f"{stem}_{args.cad_vertices}.ply": load_mesh(p)))
+    return out
+
+
+def ratios(cells, f):
+    """{group: mean E_θ of f / mean E_θ of the better classical filter}."""
+    groups = sorted({g for g, _ in cells})
+    return {g: float(np.mean([f(c) for h, c in cells if h == g])
+                     / np.mean([min(c["bnf"], c["gnf"]) for h, c in cells if h == g])) for g in groups}
+
+
+def shown(ratio):
+    return ", ".join(f"{g} {r:.3f}" for g, r in ratio.items())
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--levels", default="0.1,0.2,0.3,0.5")
+    ap.add_argument("--records", required=True, help="JSON file of the records (resumable)")
+    ap.add_argument("--levels", default="0.1,0.2,0.5")
     ap.add_argument("--shapes", default="max_planck,homer,fish,bumpy_cube")
-    ap.add_argument("--cad", type=int, default=8, help="procedural CAD parts, seeds 2001..")
+    ap.add_argument("--cad", type=int, default=4, help="procedural CAD parts, seeds 2001..")
     ap.add_argument("--cad-vertices", type=int, default=15000)
-    ap.add_argument("--max-iters", type=int, default=64)
+    ap.add_argument("--real-cad", default="", help="folder made by `imd dataset cad`")
     ap.add_argument("--cache", default="")
     args = ap.parse_args()
     cache = Path(args.cache) if args.cache else None
-    meshes = []
-    if (SHARED / "manifest.json").exists():
-        wanted = set(args.shapes.split(",")) if args.shapes else set()
-        meshes += [("shared", e["name"], *load_mesh(SHARED / e["file"]))
-                   for e in json.loads((SHARED / "manifest.json").read_text()) if e["name"] in wanted]
-    meshes += [("cad", f"cad{2001 + k}", *cad_shape(2001 + k, n_vertices=args.cad_vertices)) for k in range(args.cad)]
+    path = Path(args.records)
+    store = json.loads(path.read_text()) if path.exists() else {}
     levels = [float(x) for x in args.levels.split(",")]
-    cells: dict = {b: [] for b in levels}
-    for group, name, V, F in meshes:
-        V, F, _ = validate_mesh(V, F, orient=True)
+    groups = {}
+    for group, name, load in meshes(args):
+        groups[name] = group
+        todo = [b for b in levels if f"{name},{b:g}" not in store]
+        if not todo:
+            continue
+        V, F, _ = validate_mesh(*load(), orient=True)
         V = normalised(V)
-        for b in levels:
+        for b in todo:
             noisy = noisy_copy(V, F, b, 0, name)
             res = run(noisy, F, parametrization=noisy_map(name, noisy, F, b, 0, cache), refine=0)
-            field = vertex_normals(res.icosphere_vertices, res.icosphere_faces)
-            G = face_guidance(res.parametrization, F, res.r, field)
-            rec = records(noisy, F, V, G, args.max_iters)
-            cells[b].append((group, offset_ratio(noisy, F), rec))
-            best = min(e for r in rec.values() for _, _, e in r)
-            print(f"{name} b={b:g}: best E_θ {best:.2f}°", flush=True)
-    print("\n| b | cells | offset ratio | best rules: (sigma_g, sigma_n, decay, rounds), stop, cap: score (CAD, "
-          "shared) |")
-    print("|---|---|---|---|")
+            G = face_guidance(res.parametrization, F, res.r, vertex_normals(res.icosphere_vertices,
+                                                                            res.icosphere_faces))
+            cell = records(noisy, F, V, G, estimate_noise(noisy, F))
+            cell["bnf"] = float(angular_error(bilateral_normal_filter(noisy, F), V, F))
+            cell["gnf"] = float(angular_error(guided_normal_filter(noisy, F), V, F))
+            store[f"{name},{b:g}"] = cell
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(store))
+            os.replace(tmp, path)
+            print(f"{name} b={b:g}: BNF {cell['bnf']:.2f}°, GNF {cell['gnf']:.2f}°", flush=True)
+    rules = crease_rules()
     for b in levels:
-        scores = []
-        for point, stop, cap in itertools.product(next(iter(cells[b]))[2], STOPS, CAPS):
-            per = {"cad": [], "shared": []}
-            for group, _, rec in cells[b]:
-                best = min(e for r in rec.values() for _, _, e in r)
-                per[group].append(chosen(rec[point], stop, cap) / best)
-            means = [np.mean(v) for v in per.values() if v]
-            scores.append((float(np.mean(means)), point, stop, cap, per))
-        scores.sort(key=lambda t: t[0])
-        top = "; ".join(f"{p}, {s:g}, {c}: {v:.3f} ({np.mean(per['cad']) if per['cad'] else np.nan:.3f}, "
-                        f"{np.mean(per['shared']) if per['shared'] else np.nan:.3f})"
-                        for v, p, s, c, per in scores[:3])
-        ratio = np.mean([r for _, r, _ in cells[b]])
-        print(f"| {b:g} | {len(cells[b])} | {ratio:.3f} | {top} |")
+        cells = [(groups[k.rsplit(",", 1)[0]], c) for k, c in store.items()
+                 if k.rsplit(",", 1)[0] in groups and float(k.rsplit(",", 1)[1]) == b]
+        if not cells:
+            continue
+        print(f"\n## b = {b:g}: {len(cells)} cells")
+        scored = {name: ratios(cells, lambda c, f=f: f(c)[0]) for name, f in rules.items()}
+        cad = [g for g in ("cad", "real cad") if any(h == g for h, _ in cells)]
+        if cad:
+            print("best crease rules (CAD groups):")
+            for name in sorted(scored, key=lambda n: max(scored[n][g] for g in cad))[:4]:
+                print(f"  {name}: {shown(scored[name])}")
+        if any(h == "shared" for h, _ in cells):
+            print("best rules for the shared meshes:")
+            for name in sorted(scored, key=lambda n: scored[n]["shared"])[:3]:
+                print(f"  {name}: {shown(scored[name])}")
+        key, smooth = _rule_name(strength(b, "crease")), _rule_name(strength(b, "smooth"))
+        if key not in rules or smooth not in rules or b not in STRENGTH_TABLE["smooth"][:, 0]:
+            print(f"(the table's rules at b = {b:g} are not in the families: no switch table)")
+            continue
+        print(f"switch: crease rule ({key}) unless its median angle exceeds T, then the smooth rule ({smooth}):")
+        for T in THRESHOLDS:
+            def switched(c, T=T, key=key, smooth=smooth):
+                e, angle = rules[key](c)
+                return e if angle <= T else rules[smooth](c)[0]
+            ratio = ratios(cells, switched)
+            ok = all(r <= TARGET[g] for g, r in ratio.items())
+            print(f"  T = {T:g}°: {shown(ratio)}{'  (meets every target)' if ok else ''}")
 
 
 if __name__ == "__main__":

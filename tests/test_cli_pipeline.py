@@ -223,6 +223,7 @@ def test_denoise_is_deterministic(tmp_path, pipeline):
     (["--strength", "strong"], "--strength"),
     (["--strength", "-1"], "--strength"),
     (["--sigma-n", "0"], "--sigma-n"),
+    (["--sigma-p", "-0.2"], "--sigma-p"),
     (["--normal-iters", "-1"], "--normal-iters"),
     (["--transfer", "normals", "--sigma-g", "0.3"], "--sigma-g only apply to --transfer guided"),
 ])

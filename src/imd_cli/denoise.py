@@ -41,6 +41,8 @@ def denoise_command(
                                                           "--strength's)."),
     sigma_g: float = typer.Option(None, "--sigma-g", help="guided: range width on the network's field (overrides "
                                                           "--strength's)."),
+    sigma_p: float = typer.Option(None, "--sigma-p", help="guided: range width on the patch guidance normals "
+                                                          "(overrides --strength's)."),
     normal_iters: int = typer.Option(None, "--normal-iters", help="guided: the most normal filtering iterations "
                                                                   "per round (overrides --strength's)."),
     repair: bool = typer.Option(False, "--repair/--no-repair",
@@ -65,7 +67,7 @@ def denoise_command(
             raise ValueError(f"--transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
         if refine is not None and refine < 0:
             raise ValueError(f"--refine must be >= 0, got {refine}")
-        guided = _guided_options(transfer, strength, sigma_n, sigma_g, normal_iters)
+        guided = _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
         check_device(device)
         if r is not None and not 1 <= r <= 8:
             raise ValueError(f"-r must be in 1..8, got {r}")
@@ -148,8 +150,8 @@ def denoise_command(
     if connectivity == "original" and res.transfer == "guided":
         p = res.filter
         how = (f"original, guided transfer: noise b ≈ {res.noise_estimate:.3f}, filtered for b = {p['b']:.3f} "
-               f"(σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, {p['normal_iters']} of at most "
-               f"{p['normal_iters_max']} normal iterations, "
+               f"as a {p['content']} surface (σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, "
+               f"σ_p {p['sigma_p']:.2f}, {p['normal_iters']} of at most {p['normal_iters_max']} normal iterations, "
                f"≤ {res.refine} vertex iterations)")
     line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
     if Vgt is not None:
@@ -157,10 +159,10 @@ def denoise_command(
     Console().print(line, highlight=False)
 
 
-def _guided_options(transfer, strength, sigma_n, sigma_g, normal_iters) -> dict:
+def _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> dict:
     """The keyword arguments of ``imdnet.denoise.run`` for the "guided" options given on the command line."""
-    given = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("normal_iters", normal_iters))
-             if v is not None}
+    given = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("sigma_p", sigma_p),
+                               ("normal_iters", normal_iters)) if v is not None}
     if strength != "auto":
         try:
             given["strength"] = float(strength)
@@ -171,7 +173,7 @@ def _guided_options(transfer, strength, sigma_n, sigma_g, normal_iters) -> dict:
     if transfer != "guided" and given:
         flags = ", ".join("--" + k.replace("_", "-") for k in given)
         raise ValueError(f"{flags} only apply to --transfer guided, got --transfer {transfer}")
-    for key in ("sigma_n", "sigma_g"):
+    for key in ("sigma_n", "sigma_g", "sigma_p"):
         if key in given and not (given[key] > 0 and given[key] < float("inf")):
             raise ValueError(f"--{key.replace('_', '-')} must be > 0, got {given[key]}")
     if given.get("normal_iters", 0) < 0:

@@ -17,10 +17,13 @@ from imdnet.baselines._mesh import (
 from imdnet.baselines.bilateral import _bnf_step
 from imdnet.guided import (
     CHECKPOINTS,
+    CREASE_ANGLE,
     STRENGTH_TABLE,
+    adaptive_filter,
     estimate_noise,
     face_guidance,
     guided_filter,
+    median_dihedral,
     refereed_filter,
     strength,
 )
@@ -145,16 +148,100 @@ def test_the_noise_estimate_of_a_fine_clean_sphere_is_near_zero():
     assert estimate_noise(W, F) == pytest.approx(estimate_noise(3.5 * W + 7.0, F), rel=1e-9)
 
 
-def test_strength_interpolates_the_table():
-    for row in STRENGTH_TABLE:
-        p = strength(float(row[0]))
-        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["normal_iters"], p["rounds"], p["stop"]) == \
-            (row[1], row[2], row[3], int(row[4]), int(row[5]), row[6])
-    mid = strength(float(STRENGTH_TABLE[:2, 0].mean()))  # half way between the first two rows
-    assert mid["sigma_n"] == pytest.approx(STRENGTH_TABLE[:2, 1].mean())
-    assert mid["decay"] == pytest.approx(STRENGTH_TABLE[:2, 2].mean())
-    assert strength(0.0) == strength(float(STRENGTH_TABLE[0, 0]))  # clamped at both ends
-    assert strength(5.0) == strength(float(STRENGTH_TABLE[-1, 0]))
+@pytest.mark.parametrize("content", sorted(STRENGTH_TABLE))
+def test_strength_interpolates_the_table(content):
+    T = STRENGTH_TABLE[content]
+    for row in T:
+        p = strength(float(row[0]), content)
+        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["sigma_p"], p["normal_iters"], p["rounds"], p["stop"]) \
+            == pytest.approx((row[1], row[2], row[3], row[4], int(row[5]), int(row[6]), row[7]), rel=1e-12)
+    b = float(T[:2, 0].mean())  # half way between the first two rows: widths through 1 / width², stop through 1 / stop
+    mid = strength(b, content)
+    assert mid["sigma_n"] == pytest.approx(np.mean(T[:2, 1] ** -2.0) ** -0.5)
+    assert mid["decay"] == pytest.approx(T[:2, 2].mean())
+    assert 1.0 / mid["stop"] == pytest.approx(np.mean(1.0 / T[:2, 7]))
+    assert strength(0.0, content) == strength(float(T[0, 0]), content)  # clamped at both ends
+    assert strength(5.0, content) == strength(float(T[-1, 0]), content)
+
+
+def test_a_width_fades_out_towards_a_row_where_it_is_off():
+    T = STRENGTH_TABLE["crease"]
+    on, off = T[1], T[2]  # sigma_n finite at b = 0.2, off (inf) at b = 0.5
+    assert np.isfinite(on[1]) and off[1] == np.inf
+    widths = [strength(b, "crease")["sigma_n"] for b in np.linspace(on[0], off[0], 7)]
+    assert widths[0] == pytest.approx(on[1]) and widths[-1] == np.inf
+    assert all(x < y for x, y in zip(widths, widths[1:]))  # widens monotonically to off
+
+
+def test_strength_refuses_an_unknown_content():
+    with pytest.raises(ValueError, match="content"):
+        strength(0.1, "rough")
+
+
+def test_median_dihedral_matches_a_loop():
+    V, F = icosphere.icosphere(2)
+    N = per_face_normals(V, F)
+    angles = [np.degrees(np.arccos(np.clip(N[f] @ N[g], -1, 1))) for f in range(len(F)) for g in range(f + 1, len(F))
+              if len(set(F[f]) & set(F[g])) == 2]
+    assert median_dihedral(V, F) == pytest.approx(np.median(angles), rel=1e-12)
+    box = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    assert median_dihedral(box, np.array([[0, 1, 2], [1, 3, 2]])) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_patch_term_equals_a_slow_loop():
+    """One normal iteration with sigma_p: the weights get exp(-|p_i - p_j|² / 2 sigma_p²) on the patch guidance of
+    the current normals (the most consistent vertex-ring patch's mean normal), computed here face by face."""
+    V, F = cad_shape(7, n_vertices=300)
+    noisy = gaussian_normal_noise(V, F, 0.4, seed=2)
+    G = np.tile([0.0, 0.0, 1.0], (len(F), 1))
+    N = per_face_normals(noisy, F)
+    A = 0.5 * doublearea(noisy, F)
+    C = face_centroids(noisy, F)
+    ring = face_adjacency(F, len(noisy), "vertex").tolil().rows
+    edges = {}
+    for f, face in enumerate(F):
+        for k in range(3):
+            edges.setdefault(tuple(sorted((face[k], face[(k + 1) % 3]))), []).append(f)
+    pairs = {tuple(sorted(fs)) for fs in edges.values()}
+
+    def consistency(k):
+        patch = sorted(set(ring[k]) | {k})
+        D = max(np.linalg.norm(N[a] - N[b]) for a in patch for b in patch)
+        phi = [np.linalg.norm(N[a] - N[b]) for a in patch for b in patch if a < b and (a, b) in pairs]
+        return D * (max(phi) / (1e-9 + sum(phi)) if phi else 0.0)
+
+    H = np.array([consistency(k) for k in range(len(F))])
+    P = np.zeros_like(N)
+    for i in range(len(F)):
+        k = min(sorted(set(ring[i]) | {i}), key=lambda c: (H[c], c))
+        patch = sorted(set(ring[k]) | {k})
+        mean = sum(A[j] * N[j] for j in patch)
+        P[i] = mean / np.linalg.norm(mean)
+    sc = mean_adjacent_distance(C, face_adjacency(F, len(noisy), "edge"))
+    expect = np.zeros_like(N)
+    for i in range(len(F)):
+        total = np.zeros(3)
+        for j in set(ring[i]) | {i}:
+            total += A[j] * np.exp(-np.sum((C[i] - C[j]) ** 2) / (2 * sc**2)) \
+                * np.exp(-np.sum((P[i] - P[j]) ** 2) / (2 * 0.3**2)) * N[j]
+        expect[i] = total / np.linalg.norm(total)
+    got = guided_filter(noisy, F, G, sigma_n=np.inf, sigma_g=np.inf, sigma_p=0.3, normal_iters=1,
+                        vertex_tol=1e-300).vertices
+    np.testing.assert_allclose(got, vertex_update(noisy, F, expect, 20), atol=1e-12)
+
+
+def test_adaptive_filter_keeps_crease_rule_on_a_cad_part_and_the_smooth_rule_on_a_blob(part):
+    V, F = part
+    noisy = gaussian_normal_noise(V, F, 0.1, seed=1)
+    out, info = adaptive_filter(noisy, F, per_face_normals(V, F), 0.1)  # the clean normals as guidance
+    assert info["content"] == "crease" and info["crease_angle"] <= CREASE_ANGLE
+    assert info["sigma_n"] == strength(0.1, "crease")["sigma_n"]
+    Vb, Fb = blob(0)
+    noisy = gaussian_normal_noise(Vb, Fb, 0.1, seed=1)
+    out, info = adaptive_filter(noisy, Fb, per_face_normals(Vb, Fb), 0.1)
+    assert info["content"] == "smooth" and info["crease_angle"] > CREASE_ANGLE
+    again = refereed_filter(noisy, Fb, per_face_normals(Vb, Fb), **strength(0.1, "smooth"), noise=0.1)
+    np.testing.assert_array_equal(out.vertices, again.vertices)  # the smooth rule, run from the input
 
 
 def test_face_guidance_reproduces_a_linear_field():

@@ -75,10 +75,11 @@ class DenoiseResult:
         With "guided": the noise level b measured on the input (:func:`imdnet.guided.estimate_noise`).
     filter : dict or None
         With "guided": the filter parameters (:func:`imdnet.guided.strength`'s for ``b``, the noise level they
-        were chosen for, and the overrides), ``normal_iters_max``, the normal iterations done (``normal_iters``,
-        fewer when the stopping rule or the referee ended the filter), ``residual`` (the vertices' RMS
-        displacement along the normals / the estimated noise) and ``refused`` (the referee kept a weaker filter:
-        one round, ``normal_iters`` iterations).
+        were chosen for, and the overrides; ``content``, the kind of surface they were chosen for, "crease" or
+        "smooth", and ``crease_angle``, the median dihedral angle that decided it), ``normal_iters_max``, the
+        normal iterations done (``normal_iters``, fewer when the stopping rule or the referee ended the filter),
+        ``residual`` (the vertices' RMS displacement along the normals / the estimated noise) and ``refused``
+        (the referee kept a weaker filter: one round, ``normal_iters`` iterations).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
     """
@@ -160,7 +161,8 @@ def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations:
 
 def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "guided",
         refine: int | None = None, strength="auto", sigma_n: float | None = None, sigma_g: float | None = None,
-        normal_iters: int | None = None, progress=None, parametrization: np.ndarray | None = None) -> DenoiseResult:
+        sigma_p: float | None = None, normal_iters: int | None = None, progress=None,
+        parametrization: np.ndarray | None = None) -> DenoiseResult:
     """The full pipeline; :func:`denoise` and :func:`denoise_icosphere` return parts of its result.
 
     Back to the original connectivity (``transfer``), all through the *denoised normal field*: the network
@@ -172,9 +174,11 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         bilateral one (:func:`imdnet.guided.guided_filter`); then the vertex update moves the vertices to them.
         The strength (range widths, iteration cap, rounds) follows the noise level measured on the input
         (:func:`imdnet.guided.estimate_noise`, :func:`imdnet.guided.strength`), or the ``strength`` given, and
-        the filter stops once the vertices have moved about that noise. A result whose normals end farther from
-        the network's field than the input's is refused and the filter weakened
-        (:func:`imdnet.guided.refereed_filter`; ``notes`` says so).
+        the kind of surface: the rule for CAD-like parts first (narrow widths; patch guidance at high noise),
+        the rule for smooth surfaces instead when that result is not flat almost everywhere
+        (:func:`imdnet.guided.adaptive_filter`). At low noise the filter stops once the vertices have moved
+        about that noise. A result whose normals end farther from the network's field than the input's is
+        refused and the filter weakened (:func:`imdnet.guided.refereed_filter`; ``notes`` says so).
     ``"normals"``
         ``refine`` iterations of the normal-integration vertex update (:func:`fit_to_normals`) of every input
         vertex, **from its noisy position**, towards the field itself (the iteration count is the fidelity
@@ -207,7 +211,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         "displacement" only the cell displacements are applied).
     strength : "auto" or float
         With "guided": the noise level b the filter is set for; ``"auto"`` measures it on the input.
-    sigma_n, sigma_g : float, optional
+    sigma_n, sigma_g, sigma_p : float, optional
     normal_iters : int, optional
         With "guided": override the parameters that ``strength`` chose (see :func:`imdnet.guided.guided_filter`).
     progress : callable, optional
@@ -225,7 +229,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     refine = DEFAULT_REFINE[transfer] if refine is None else refine
     if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 0:
         raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
-    guided = _guided_settings(transfer, strength, sigma_n, sigma_g, normal_iters)
+    guided = _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
     times: dict = {}
     notes: list = []
     report = progress or (lambda stage, frac: None)
@@ -270,22 +274,19 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     t = time.perf_counter()
     noise, params = None, None
     if transfer == "guided":
-        from imdnet.guided import estimate_noise, face_guidance, refereed_filter
-        from imdnet.guided import strength as strength_for
+        from imdnet.guided import adaptive_filter, estimate_noise, face_guidance
         from imdnet.noise import vertex_normals
 
         noise = estimate_noise(Vn, Fc)
         b = noise if guided["strength"] == "auto" else guided["strength"]
-        params = {**strength_for(b), **guided["overrides"]}
         G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
-        rule = {"noise": b} if b > 0 else {"stop": None}  # the stopping rule needs a noise level
-        filtered = refereed_filter(Vn, Fc, G, **{**params, **rule}, max_vertex_iters=refine)
+        filtered, params = adaptive_filter(Vn, Fc, G, b, max_vertex_iters=refine, **guided["overrides"])
         out_clean = filtered.vertices
         if filtered.refused:
             notes.append(f"the filter set for b = {b:.3f} moved the normals away from the network's field; "
                          f"{filtered.normal_iters} normal iterations kept (a coarse tessellation or fine detail "
                          "reads as noise: check the result)")
-        elif b > 0 and filtered.residual > 1.5 * params["stop"]:
+        elif b > 0 and filtered.residual > 1.5 * min(params["stop"], 1.0):
             notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
                          "check the result")
         params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],
@@ -318,12 +319,12 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
                          validated_faces=np.asarray(Fc, dtype=np.int64), noise_estimate=noise, filter=params)
 
 
-def _guided_settings(transfer, strength, sigma_n, sigma_g, normal_iters) -> dict:
+def _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> dict:
     """Check the "guided" transfer's options (before the slow stages); raise if they are given to another."""
     from imdnet.baselines._mesh import check_iterations, check_positive
 
-    overrides = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("normal_iters", normal_iters))
-                 if v is not None}
+    overrides = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("sigma_p", sigma_p),
+                                   ("normal_iters", normal_iters)) if v is not None}
     if transfer != "guided":
         if overrides or not (isinstance(strength, str) and strength == "auto"):
             given = ", ".join([*overrides, *([] if isinstance(strength, str) and strength == "auto"
@@ -338,7 +339,7 @@ def _guided_settings(transfer, strength, sigma_n, sigma_g, normal_iters) -> dict
         raise ValueError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
     else:
         strength = float(strength)
-    for key in ("sigma_n", "sigma_g"):
+    for key in ("sigma_n", "sigma_g", "sigma_p"):
         if key in overrides:
             overrides[key] = check_positive(overrides[key], key)
     if "normal_iters" in overrides:

@@ -43,23 +43,42 @@ from imdnet.baselines._mesh import (
     vertex_adjacency,
     vertex_update,
 )
+from imdnet.baselines.guided import _guidance_normals, _patch_pairs
 
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
-           "Filtered", "STRENGTH_TABLE", "CHECKPOINTS", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
+           "adaptive_filter", "median_dihedral", "Filtered", "STRENGTH_TABLE", "CREASE_ANGLE", "CHECKPOINTS",
+           "PATCH_EVERY", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
-#: The rule of :func:`strength`: rows ``(b, sigma_n, decay, sigma_g, normal_iters, rounds, stop)``, interpolated
-#: in ``b`` (clamped at both ends; the counts rounded; ``sigma_g`` through ``1 / sigma_g²``, so that the guidance
-#: fades out where it is ``inf``); ``stop`` is the stopping rule's ratio. Calibrated with
-#: ``bench/calibrate_guided.py`` on the default model's *training* shapes (4 shared meshes and procedural CAD
-#: parts, noisy copies at b = 0.1, 0.2, 0.3, 0.5), never on its validation shapes.
-STRENGTH_TABLE = np.array([
-    [0.1, 0.7, 0.90, 0.25, 64, 1, 0.95],
-    [0.2, 0.5, 0.95, np.inf, 32, 2, 0.95],
-    [0.3, 0.5, 0.95, np.inf, 32, 3, 0.90],
-    [0.5, 0.7, 0.90, np.inf, 16, 2, 0.95],
-])
+#: The rules of :func:`strength`, one table per kind of surface: rows ``(b, sigma_n, decay, sigma_g, sigma_p,
+#: normal_iters, rounds, stop)``, interpolated in ``b`` (clamped at both ends; the widths through
+#: ``1 / width²`` and ``stop`` through ``1 / stop``, so that a term fades out towards a row where it is ``inf``;
+#: the counts rounded); ``stop`` is the stopping rule's ratio (``inf``: no stopping rule).
+#: ``"crease"``: piecewise smooth parts with sharp creases (CAD): narrow constant widths at low noise, patch
+#: guidance at high noise. ``"smooth"``: scans and organic shapes: wide widths that narrow, stopped once the
+#: vertices have moved about the noise.
+#: :func:`adaptive_filter` picks the table from the result. Calibrated with ``bench/calibrate_guided.py`` on
+#: shapes that no evaluation uses (4 shared training meshes, procedural CAD parts, 10 real CAD parts of the
+#: training split).
+STRENGTH_TABLE = {
+    "crease": np.array([
+        [0.1, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0],
+        [0.2, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0],
+        [0.5, np.inf, 1.0, np.inf, 0.25, 20, 2, np.inf],
+    ]),
+    "smooth": np.array([
+        [0.1, 0.7, 0.90, 0.25, np.inf, 64, 1, 0.95],
+        [0.2, 0.5, 0.95, np.inf, np.inf, 32, 2, 0.95],
+        [0.3, 0.5, 0.95, np.inf, np.inf, 32, 3, 0.90],
+        [0.5, 0.7, 0.90, np.inf, np.inf, 16, 2, 0.95],
+    ]),
+}
+#: :func:`adaptive_filter` treats a mesh as smooth when the median angle between the normals of edge-adjacent
+#: faces of its "crease" result exceeds this many degrees (a CAD part's result is flat almost everywhere).
+CREASE_ANGLE = 1.8
 #: The narrowest range width on the normals in :func:`guided_filter`'s schedule.
 SIGMA_N_MIN = 0.3
+#: :func:`guided_filter` recomputes its patch guidance (``sigma_p``) every this many normal iterations.
+PATCH_EVERY = 4
 #: The vertex update stops when no vertex moves more than this fraction of the mean edge length ...
 VERTEX_TOL = 1e-4
 #: ... or after this many iterations.
@@ -183,37 +202,60 @@ _NOISE_CURVE = (np.array([0.0, 0.049, 0.094, 0.183, 0.2615, 0.396, 0.4965, 1.4])
                 np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 2.0]))
 
 
-def strength(b: float) -> dict:
-    """The filter parameters for noise level ``b``: :data:`STRENGTH_TABLE` interpolated (clamped at its ends).
+def strength(b: float, content: str = "crease") -> dict:
+    """The filter parameters for noise level ``b`` and a kind of surface: :data:`STRENGTH_TABLE` interpolated.
 
     Parameters
     ----------
     b : float
         Noise level (e.g. :func:`estimate_noise` of the input), ``>= 0``.
+    content : {"crease", "smooth"}
+        Which table (see :data:`STRENGTH_TABLE`).
 
     Returns
     -------
     params : dict
-        ``sigma_n``, ``decay``, ``sigma_g``, ``stop`` (floats), ``normal_iters`` and ``rounds`` (ints): keyword
-        arguments of :func:`guided_filter` (give ``noise`` with them for the stopping rule).
+        ``sigma_n``, ``decay``, ``sigma_g``, ``sigma_p``, ``stop`` (floats), ``normal_iters`` and ``rounds``
+        (ints): keyword arguments of :func:`guided_filter` (give ``noise`` with them for the stopping rule).
 
     Examples
     --------
     >>> sorted(strength(0.1))
-    ['decay', 'normal_iters', 'rounds', 'sigma_g', 'sigma_n', 'stop']
-    >>> strength(0.5)["sigma_g"]  # the guidance is off at high noise
-    inf
+    ['decay', 'normal_iters', 'rounds', 'sigma_g', 'sigma_n', 'sigma_p', 'stop']
+    >>> strength(0.5)["sigma_g"], strength(0.5)["sigma_p"]  # at high noise: patch guidance, not the network's
+    (inf, 0.25)
     """
     if isinstance(b, bool) or not isinstance(b, (int, float, np.integer, np.floating)) or not np.isfinite(b) \
             or b < 0:
         raise ValueError(f"b must be a finite number >= 0, got {b!r}")
-    T = STRENGTH_TABLE
-    weight = float(np.interp(b, T[:, 0], 1.0 / T[:, 3] ** 2))  # 1 / sigma_g², 0 where the guidance is off
-    return {"sigma_n": float(np.interp(b, T[:, 0], T[:, 1])), "decay": float(np.interp(b, T[:, 0], T[:, 2])),
-            "sigma_g": float(1.0 / np.sqrt(weight)) if weight > 0 else np.inf,
-            "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 4])))),
-            "rounds": int(round(float(np.interp(b, T[:, 0], T[:, 5])))),
-            "stop": float(np.interp(b, T[:, 0], T[:, 6]))}
+    if content not in STRENGTH_TABLE:
+        raise ValueError(f"content must be one of {sorted(STRENGTH_TABLE)}, got {content!r}")
+    T = STRENGTH_TABLE[content]
+
+    def inverse(column, power):  # interpolated through 1 / x**power: 0 where the column is inf
+        weight = float(np.interp(b, T[:, 0], 1.0 / T[:, column] ** power))
+        return float(weight ** (-1.0 / power)) if weight > 0 else np.inf
+
+    return {"sigma_n": inverse(1, 2), "decay": float(np.interp(b, T[:, 0], T[:, 2])), "sigma_g": inverse(3, 2),
+            "sigma_p": inverse(4, 2), "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 5])))),
+            "rounds": int(round(float(np.interp(b, T[:, 0], T[:, 6])))), "stop": inverse(7, 1)}
+
+
+def median_dihedral(V: np.ndarray, F: np.ndarray) -> float:
+    """The median angle in degrees between the normals of edge-adjacent faces (0 for a mesh without such pairs).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> round(median_dihedral(*icosphere.icosphere(2)), 1)  # 320 faces on a sphere: about 11° apart
+    10.6
+    """
+    V, F = validate_mesh(V, F)
+    i, j = sparse.triu(face_adjacency(F, len(V), "edge"), k=1).nonzero()
+    if i.size == 0:
+        return 0.0
+    N = per_face_normals(V, F)
+    return float(np.degrees(np.median(np.arccos(np.clip(np.einsum("ij,ij->i", N[i], N[j]), -1.0, 1.0)))))
 
 
 #: Iterations after which :func:`guided_filter` checks its stopping rule (and always after the last).
@@ -230,7 +272,8 @@ class Filtered(NamedTuple):
 
 
 def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float, sigma_g: float,
-                  normal_iters: int, decay: float = 1.0, sigma_n_min: float = SIGMA_N_MIN, rounds: int = 1,
+                  normal_iters: int, sigma_p: float = np.inf, decay: float = 1.0,
+                  sigma_n_min: float = SIGMA_N_MIN, rounds: int = 1,
                   noise: float | None = None, stop: float | None = None, vertex_tol: float = VERTEX_TOL,
                   max_vertex_iters: int = MAX_VERTEX_ITERS) -> Filtered:
     r"""Filter the mesh's face normals with a guidance field, then move the vertices to them.
@@ -248,7 +291,13 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     *separates* neighbours (where the field sees a crease that the noisy normals hide); it never pulls the result
     towards the field, so where the field is wrong or smooths a crease over, the bilateral term on the current
     normals still keeps the pieces apart. A constant guidance and ``decay = 1`` give the bilateral normal filter
-    (with the central face). The vertex update of Sun et al. 2007
+    (with the central face). With a finite ``sigma_p`` the weights also get a term
+    :math:`e^{-\|p_i - p_j\|^2 / 2\sigma_p^2}` on *patch guidance* normals :math:`p`, recomputed from the current
+    normals every :data:`PATCH_EVERY` iterations as the guided normal filter does (Zhang et al. 2015; the
+    guidance of :func:`imdnet.baselines.guided_normal_filter`): each face takes the area-weighted mean normal of
+    the most consistent patch (vertex ring plus centre) among those of its ring. Strong noise hides creases from
+    the bilateral term; the most consistent patch lies on one side of the crease and still sees it. The vertex
+    update of Sun et al. 2007
     (:func:`imdnet.baselines._mesh.vertex_update`) then moves the vertices to the filtered normals, until no
     vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times. With
     ``rounds > 1`` the whole filter runs again from the moved mesh (strong noise: the normals of the first
@@ -271,6 +320,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     sigma_n, sigma_g : float
         Range widths on the current normals (at the first iteration) and on the guidance, ``> 0`` (``inf``
         switches a term off).
+    sigma_p : float
+        Range width on the patch guidance normals, ``> 0``; ``inf`` (default) switches the term off.
     normal_iters : int
         The most normal filtering iterations, ``>= 0``.
     decay : float
@@ -283,7 +334,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     noise : float, optional
         The input's noise level b (σ = b × mean edge length), for the stopping rule.
     stop : float, optional
-        The stopping rule's ratio, ``> 0`` (both or neither of ``noise`` and ``stop``).
+        The stopping rule's ratio, ``> 0`` (both or neither of ``noise`` and ``stop``; ``inf``: the residual is
+        reported, the filter never stops early).
     vertex_tol : float
         Convergence tolerance of the vertex update, ``> 0``.
     max_vertex_iters : int
@@ -315,6 +367,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         raise ValueError("G must be finite")
     sigma_n = np.inf if sigma_n == np.inf else check_positive(sigma_n, "sigma_n")
     sigma_g = np.inf if sigma_g == np.inf else check_positive(sigma_g, "sigma_g")
+    sigma_p = np.inf if sigma_p == np.inf else check_positive(sigma_p, "sigma_p")
     sigma_n_min = check_positive(sigma_n_min, "sigma_n_min")
     decay = check_positive(decay, "decay")
     if decay > 1:
@@ -326,9 +379,10 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     if (noise is None) != (stop is None):
         raise ValueError("noise and stop must be given together (the stopping rule needs both)")
     if noise is not None:
-        noise, stop = check_positive(noise, "noise"), check_positive(stop, "stop")
+        noise, stop = check_positive(noise, "noise"), np.inf if stop == np.inf else check_positive(stop, "stop")
     n = len(X)
-    ring = (face_adjacency(F, n, "vertex") + sparse.identity(len(F), format="csr")).tocsr()
+    vertex_ring = face_adjacency(F, n, "vertex")
+    ring = (vertex_ring + sparse.identity(len(F), format="csr")).tocsr()
     ring.sort_indices()
     rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices.astype(np.int64)
     edge = face_adjacency(F, n, "edge")
@@ -343,6 +397,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     def residual(Y):
         return float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - X, Nv) ** 2)) / sigma) if noise else float("nan")
 
+    patches = None if sigma_p == np.inf else _patch_pairs(vertex_ring, edge)
     Y, done = X, 0
     for _ in range(rounds):
         N = per_face_normals(Y, F)  # (m, 3)
@@ -350,11 +405,15 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         sigma_c = mean_adjacent_distance(C, edge)
         if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
             break
-        fixed = 0.5 * doublearea(Y, F)[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1)
-                                                      / sigma_c**2) * guidance  # (nnz,)
+        areas = 0.5 * doublearea(Y, F)
+        fixed = areas[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2) * guidance
+        weights = fixed
         for t in range(normal_iters):
             width = sigma_n if sigma_n == np.inf else max(sigma_n_min, sigma_n * decay**t)
-            N = _normal_step(ring.indptr, cols, fixed, N, 0.0 if width == np.inf else 1.0 / width**2)
+            if patches is not None and t % PATCH_EVERY == 0:
+                P = _guidance_normals(N, areas, patches)
+                weights = fixed * np.exp(-0.5 * np.sum((P[rows] - P[cols]) ** 2, axis=1) / sigma_p**2)
+            N = _normal_step(ring.indptr, cols, weights, N, 0.0 if width == np.inf else 1.0 / width**2)
             done += 1
             if noise is not None and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
                 Z = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
@@ -441,3 +500,53 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, **params) -> Fi
             best, best_angle = cand, angle
         k //= 2
     return best._replace(refused=True)
+
+
+def adaptive_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, b: float, max_vertex_iters: int = MAX_VERTEX_ITERS,
+                    **overrides) -> tuple[Filtered, dict]:
+    """The guided transfer's filter: the rule of noise level ``b`` for the kind of surface the mesh turns out to be.
+
+    The mesh is filtered (:func:`refereed_filter`) with the ``"crease"`` rule of :func:`strength`; if the result is
+    not flat almost everywhere (its :func:`median_dihedral` exceeds :data:`CREASE_ANGLE`: a scan or an organic
+    shape, whose true normals turn at every edge), or if the referee refused it, it is filtered again from the
+    input with the ``"smooth"`` rule.
+    With ``b > 0`` the stopping rule uses ``b`` as the noise level.
+
+    Parameters
+    ----------
+    V, F, G
+        As for :func:`guided_filter`.
+    b : float
+        The noise level the filter is set for (e.g. :func:`estimate_noise` of the input), ``>= 0``.
+    max_vertex_iters : int
+        As for :func:`guided_filter`.
+    **overrides
+        Parameters of :func:`guided_filter` that replace the rule's (both rules').
+
+    Returns
+    -------
+    filtered : Filtered
+        The result kept.
+    params : dict
+        ``content`` (``"crease"`` or ``"smooth"``), ``crease_angle`` (the median angle of the crease result,
+        degrees) and the parameters used.
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> from imdnet.noise import gaussian_normal_noise
+    >>> V, F = icosphere.icosphere(3)
+    >>> W = gaussian_normal_noise(V, F, 0.2, seed=0)
+    >>> adaptive_filter(W, F, per_face_normals(V, F), 0.2)[1]["content"]  # a sphere is smooth everywhere
+    'smooth'
+    """
+    rule = {"noise": b} if b > 0 else {"stop": None}
+    params = {**strength(b, "crease"), **overrides}
+    out = refereed_filter(V, F, G, **params, **rule, max_vertex_iters=max_vertex_iters)
+    angle = median_dihedral(out.vertices, F)
+    content = "crease"
+    if angle > CREASE_ANGLE or out.refused:
+        content = "smooth"
+        params = {**strength(b, "smooth"), **overrides}
+        out = refereed_filter(V, F, G, **params, **rule, max_vertex_iters=max_vertex_iters)
+    return out, {"content": content, "crease_angle": angle, **params}
