@@ -151,7 +151,8 @@ def denoise_command(
         p = res.filter
         how = (f"original, guided transfer: noise b ≈ {res.noise_estimate:.3f}, filtered for b = {p['b']:.3f} "
                f"as a {p['content']} surface (σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, "
-               f"σ_p {p['sigma_p']:.2f}, {p['normal_iters']} of at most {p['normal_iters_max']} normal iterations, "
+               f"σ_p {p['sigma_p']:.2f}, {p['normal_iters']} normal iterations in at most {p['rounds']} rounds of "
+               f"{p['normal_iters_max']}, "
                f"≤ {res.refine} vertex iterations)")
     line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
     if Vgt is not None:
