@@ -173,6 +173,17 @@ def test_a_width_fades_out_towards_a_row_where_it_is_off():
     assert all(x < y for x, y in zip(widths, widths[1:]))  # widens monotonically to off
 
 
+def test_a_width_below_the_floor_stays_constant(part):
+    V, F = part
+    noisy = gaussian_normal_noise(V, F, 0.1, seed=4)
+    G = per_face_normals(V, F)
+    a = guided_filter(noisy, F, G, sigma_n=0.2, sigma_g=0.3, normal_iters=6).vertices  # floor SIGMA_N_MIN = 0.3
+    b = guided_filter(noisy, F, G, sigma_n=0.2, sigma_n_min=0.2, sigma_g=0.3, normal_iters=6).vertices
+    c = guided_filter(noisy, F, G, sigma_n=0.3, sigma_g=0.3, normal_iters=6).vertices
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 1e-6  # not raised to the floor
+
+
 def test_strength_refuses_an_unknown_content():
     with pytest.raises(ValueError, match="content"):
         strength(0.1, "rough")

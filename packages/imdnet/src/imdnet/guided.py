@@ -75,7 +75,7 @@ STRENGTH_TABLE = {
 #: :func:`adaptive_filter` treats a mesh as smooth when the median angle between the normals of edge-adjacent
 #: faces of its "crease" result exceeds this many degrees (a CAD part's result is flat almost everywhere).
 CREASE_ANGLE = 1.8
-#: The narrowest range width on the normals in :func:`guided_filter`'s schedule.
+#: The narrowest range width on the normals that :func:`guided_filter`'s schedule narrows a wider start down to.
 SIGMA_N_MIN = 0.3
 #: :func:`guided_filter` recomputes its patch guidance (``sigma_p``) every this many normal iterations.
 PATCH_EVERY = 4
@@ -286,12 +286,12 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
               e^{-\|n_i - n_j\|^2 / 2\sigma_{n,t}^2}\, n_j\Big)
 
     with :math:`\sigma_c` the mean centroid distance of edge-adjacent faces and
-    :math:`\sigma_{n,t} = \max(\sigma_{n,\min}, \sigma_n \cdot \mathrm{decay}^t)` at iteration ``t``: wide
-    first, to remove the noise, narrowing so that creases sharpen instead of rounding off. The guidance term only
-    *separates* neighbours (where the field sees a crease that the noisy normals hide); it never pulls the result
-    towards the field, so where the field is wrong or smooths a crease over, the bilateral term on the current
-    normals still keeps the pieces apart. A constant guidance and ``decay = 1`` give the bilateral normal filter
-    (with the central face). With a finite ``sigma_p`` the weights also get a term
+    :math:`\sigma_{n,t} = \max(\min(\sigma_n, \sigma_{n,\min}), \sigma_n \cdot \mathrm{decay}^t)` at iteration
+    ``t``: wide first, to remove the noise, narrowing so that creases sharpen instead of rounding off. The
+    guidance term only *separates* neighbours (where the field sees a crease that the noisy normals hide); it
+    never pulls the result towards the field, so where the field is wrong or smooths a crease over, the bilateral
+    term on the current normals still keeps the pieces apart. A constant guidance and ``decay = 1`` give the
+    bilateral normal filter (with the central face). With a finite ``sigma_p`` the weights also get a term
     :math:`e^{-\|p_i - p_j\|^2 / 2\sigma_p^2}` on *patch guidance* normals :math:`p`, recomputed from the current
     normals every :data:`PATCH_EVERY` iterations as the guided normal filter does (Zhang et al. 2015; the
     guidance of :func:`imdnet.baselines.guided_normal_filter`): each face takes the area-weighted mean normal of
@@ -327,7 +327,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     decay : float
         Factor of ``sigma_n`` per iteration, in ``(0, 1]``.
     sigma_n_min : float
-        The narrowest ``sigma_n``, ``> 0``.
+        The narrowest width the schedule narrows ``sigma_n`` down to, ``> 0`` (a ``sigma_n`` below it stays
+        constant).
     rounds : int
         How many times the whole filter (normal iterations, then the vertex update) runs, each round from the
         mesh the previous one made (its normals, centroids and areas; the guidance stays), ``>= 0``.
@@ -369,6 +370,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     sigma_g = np.inf if sigma_g == np.inf else check_positive(sigma_g, "sigma_g")
     sigma_p = np.inf if sigma_p == np.inf else check_positive(sigma_p, "sigma_p")
     sigma_n_min = check_positive(sigma_n_min, "sigma_n_min")
+    floor = min(sigma_n, sigma_n_min)  # the schedule narrows down to the floor; a narrower start stays as it is
     decay = check_positive(decay, "decay")
     if decay > 1:
         raise ValueError(f"decay must be in (0, 1], got {decay}")
@@ -409,7 +411,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         fixed = areas[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2) * guidance
         weights = fixed
         for t in range(normal_iters):
-            width = sigma_n if sigma_n == np.inf else max(sigma_n_min, sigma_n * decay**t)
+            width = sigma_n if sigma_n == np.inf else max(floor, sigma_n * decay**t)
             if patches is not None and t % PATCH_EVERY == 0:
                 P = _guidance_normals(N, areas, patches)
                 weights = fixed * np.exp(-0.5 * np.sum((P[rows] - P[cols]) ** 2, axis=1) / sigma_p**2)

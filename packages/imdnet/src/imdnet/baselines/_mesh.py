@@ -296,8 +296,8 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
     movable : (n,) bool array, optional
         Only these vertices move (default: all).
     tol : float, optional
-        Stop early, after the first iteration in which no vertex moved more than ``tol`` × the mean edge
-        length of ``V`` (``iterations`` is then the cap).
+        Stop early, after the first iteration in which no vertex moved more than ``tol`` × the mean length of
+        the faces' edges in ``V`` (``iterations`` is then the cap).
 
     Returns
     -------
@@ -326,9 +326,11 @@ def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
     if movable is not None:
         inv[~np.asarray(movable, dtype=bool)] = 0.0
     limit = -1.0
-    if tol is not None:
-        i, j = vertex_adjacency(F, n).nonzero()
-        limit = (tol * float(np.linalg.norm(X[i] - X[j], axis=1).mean())) ** 2 if i.size else 0.0
+    if tol is not None and len(F):
+        corners = X[F]  # (m, 3, 3); every edge of a closed mesh is met twice: the mean over its unique edges
+        limit = (tol * float(np.linalg.norm(corners[:, [1, 2, 0]] - corners, axis=2).mean())) ** 2
+    elif tol is not None:
+        limit = 0.0
     _vertex_iterations(X, F, N, inv, int(iterations), limit)
     return X
 
