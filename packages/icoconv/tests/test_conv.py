@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from icoconv import R2R, R2S, S2R, S2S, IcoConv
+from icoconv import R2R, R2S, S2R, S2S, IcoConv, VertexFix
+from icoconv.testing import non_vertex_mask
 
 KINDS = [("scalar", "scalar"), ("scalar", "regular"), ("regular", "regular"), ("regular", "scalar")]
 
@@ -191,6 +192,8 @@ def test_validation():
         R2R(2, 2, 2, vertex_mode="average")
     with pytest.raises(TypeError, match="bias"):
         R2R(2, 2, 2, bias=1)
+    with pytest.raises(TypeError, match="fix_output"):
+        R2R(2, 2, 2, fix_output=0)
     conv = R2R(2, 3, 2)
     with pytest.raises(ValueError, match=r"x must be a \(B, 2, 6, 5, 4, 8\)"):
         conv(torch.zeros(1, 2, 1, 5, 4, 8))
@@ -202,6 +205,21 @@ def test_validation():
         conv(np.zeros((1, 2, 6, 5, 4, 8)))
     with pytest.raises(TypeError, match="floating-point"):
         conv(torch.zeros(1, 2, 6, 5, 4, 8, dtype=torch.int64))
+
+
+@pytest.mark.parametrize("vertex_mode", ["zero", "mean"])
+def test_fix_output_false_skips_only_the_output_policy(vertex_mode):
+    """Same weights: the outputs agree off the 10 pentagons, and VertexFix of the raw output is the default."""
+    torch.manual_seed(0)
+    conv = R2R(2, 3, 2, vertex_mode=vertex_mode).double()
+    raw = R2R(2, 3, 2, vertex_mode=vertex_mode, fix_output=False).double()
+    raw.load_state_dict(conv.state_dict())
+    x = torch.randn(2, 2, 6, 5, 4, 8, dtype=torch.float64)
+    y, z = conv(x), raw(x)
+    keep = non_vertex_mask(2)
+    assert torch.equal(y[..., keep], z[..., keep]) and not torch.equal(y, z)
+    assert torch.equal(y, VertexFix(2, vertex_mode)(z))
+    assert "fix_output=False" in repr(raw) and "fix_output" not in repr(conv)
 
 
 def test_gradcheck_full_jacobian_small():

@@ -6,6 +6,7 @@ import torch
 
 import icosphere
 from icoconv import IcoPad, VertexFix
+from icoconv.testing import non_vertex_mask
 
 
 def _padded_reference(r):
@@ -64,6 +65,36 @@ def test_mean_policy_values():
     assert torch.allclose(P[:, :, :, 0, 1, 5], v[:, :, None].expand(-1, -1, 6))
     y = VertexFix(r, "mean")(x)
     assert torch.allclose(y[:, :, :, 0, 0, 4], v[:, :, None].expand(-1, -1, 6))
+
+
+@pytest.mark.parametrize("vertex_mode", ["zero", "mean"])
+@pytest.mark.parametrize("kind", ["regular", "scalar"])
+def test_gradcheck(vertex_mode, kind):
+    """The hand-written backward (interior copy, ring scatter-add, pentagon means) against finite differences."""
+    torch.manual_seed(0)
+    R = 6 if kind == "regular" else 1
+    x = torch.randn(1, 2, R, 5, 2, 4, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(IcoPad(1, kind, vertex_mode), (x,))
+
+
+@pytest.mark.parametrize("layout", ["standard", "chart-major"])
+def test_offset_tables_match_the_advanced_indexing_tables(layout):
+    """The flat offsets that padded() uses read and write the entries that the (c, r, h, w) tables name."""
+    r, C = 2, 3
+    pad = IcoPad(r, "regular", "mean")
+    x = torch.randn(2, C, 6, 5, 4, 8, dtype=torch.float64)
+    if layout == "chart-major":
+        x = x.permute(0, 3, 1, 2, 4, 5).contiguous().permute(0, 2, 3, 1, 4, 5)
+    P = pad.padded(x).permute(0, 2, 1, 3, 4, 5)  # (B, C, 5, R, H+2, W+2)
+    t = {n: getattr(pad, n) for n in ("ord_tc", "ord_tr", "ord_th", "ord_tw", "ord_sr", "ord_sc", "ord_sh", "ord_sw")}
+    assert torch.equal(P[:, :, t["ord_tc"], t["ord_tr"], t["ord_th"], t["ord_tw"]],
+                       x[:, :, t["ord_sr"], t["ord_sc"], t["ord_sh"], t["ord_sw"]])
+    v = VertexFix(r, "mean").vertex_values(x)  # (B, C, 12)
+    v = torch.cat([v, v.new_zeros(2, C, 1)], dim=2)[:, :, pad.spc_slot]
+    assert torch.equal(P[:, :, pad.spc_tc, pad.spc_tr, pad.spc_th, pad.spc_tw], v[:, :, None].expand(-1, -1, 6, -1))
+    interior = P[..., 1:-1, 1:-1].permute(0, 1, 3, 2, 4, 5)  # (B, C, R, 5, H, W)
+    keep = non_vertex_mask(r)
+    assert torch.equal(interior[..., keep], x[..., keep])
 
 
 def test_validation():

@@ -59,6 +59,36 @@ def test_whole_network_is_equivariant_under_the_60_grid_rotations(arch, features
     assert worst < 1e-10 * y.abs().max().item(), worst
 
 
+@pytest.mark.parametrize("arch", ["cunet", "unet", "convnet"])
+@pytest.mark.parametrize("train_mode", [False, True])
+def test_skipped_pentagon_policies_change_nothing(arch, train_mode):
+    """Only the head fixes its output pentagons: the same outputs and gradients as with every layer fixing its own."""
+    import icoconv
+
+    r = 3
+    net = _randomised(IMDNet(r=r, widths=(4, 5, 6), arch=arch).double()).train(train_mode)
+    skipped = [m for m in net.modules() if isinstance(m, (icoconv.IcoConv, icoconv.IcoUpsample)) and not m.fix_output]
+    assert len(skipped) > 0 and net.head.fix_output
+    V, _ = icosphere.icosphere(r)
+    x = torch.tensor(V)[None].repeat(2, 1, 1) * (1 + 0.1 * torch.randn(2, len(V), 1, dtype=torch.float64))
+    outs = []
+    for fix in (False, True):
+        for m in skipped:
+            m.fix_output = fix
+        net.zero_grad()
+        y = net(x)
+        y.square().sum().backward()
+        outs.append((y.detach(), [p.grad.clone() for p in net.parameters()]))
+    (y0, g0), (y1, g1) = outs
+    torch.testing.assert_close(y0, y1, rtol=1e-12, atol=1e-12)
+    scale = max(g.abs().max().item() for g in g1)  # conv biases before a norm have a zero gradient: rounding
+    for a, b in zip(g0, g1):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12 * scale)
+    for m in skipped + [net.head]:  # negative control: without the head's policy the pentagons change
+        m.fix_output = False
+    assert (net(x) - y1).abs().max() > 1e-9
+
+
 @pytest.mark.parametrize("features", ["positions", "laplacian"])
 def test_invariant_to_translation_and_uniform_scale(features):
     r = 2

@@ -47,6 +47,13 @@ class IcoConv(nn.Module):
         Learn a bias per output feature.
     vertex_mode : {"zero", "mean"}
         Pentagon policy applied to the padded input and to the output (:class:`icoconv.VertexFix`).
+    fix_output : bool
+        Apply the pentagon policy to the output (default). ``False`` leaves the 10 atlas pentagon pixels of the
+        output as the convolution computes them (not equivariant there) and saves that pass with its backward:
+        for an output whose pentagons nothing reads. :class:`IcoPad` (so every 3×3 IcoConv, IcoPool and
+        IcoUpsample) replaces the pentagons of its input and the statistics of :class:`icoconv.IcoBatchNorm`
+        skip them, so pointwise layers (norms, activations, sums, 1×1 convolutions without the fix) in between
+        keep them unread up to the next such layer or the next layer that fixes its output.
 
     Examples
     --------
@@ -59,7 +66,7 @@ class IcoConv(nn.Module):
 
     def __init__(self, in_channels: int, out_channels: int, r: int, in_kind: str = "regular",
                  out_kind: str = "regular", kernel_size: int = 3, stride: int = 1, bias: bool = True,
-                 vertex_mode: str = "zero"):
+                 vertex_mode: str = "zero", *, fix_output: bool = True):
         super().__init__()
         self.in_channels = check_positive_int(in_channels, "in_channels")
         self.out_channels = check_positive_int(out_channels, "out_channels")
@@ -72,6 +79,9 @@ class IcoConv(nn.Module):
         if not isinstance(bias, bool):
             raise TypeError(f"bias must be a bool, got {type(bias).__name__}")
         self.vertex_mode = check_choice(vertex_mode, "vertex_mode", VERTEX_MODES)
+        if not isinstance(fix_output, bool):
+            raise TypeError(f"fix_output must be a bool, got {type(fix_output).__name__}")
+        self.fix_output = fix_output
         self.r_in_orient, self.r_out_orient = orientations(in_kind), orientations(out_kind)
         table, n = kernel_table(in_kind, out_kind, kernel_size)
         self.register_buffer("table", torch.tensor(table.reshape(-1)), persistent=False)
@@ -127,19 +137,20 @@ class IcoConv(nn.Module):
                 xt = xt[..., ::2, ::2]
             z = F.conv2d(xt.reshape(B * 5, K.shape[1], xt.shape[-2], xt.shape[-1]), K, b)
         y = z.view(B, 5, self.out_channels, self.r_out_orient, z.shape[-2], z.shape[-1]).permute(0, 2, 3, 1, 4, 5)
-        return self.vertex.fix_(y)
+        return self.vertex.fix_(y) if self.fix_output else y
 
     def extra_repr(self) -> str:
         return (f"{self.in_channels}, {self.out_channels}, r={self.r}, in_kind={self.in_kind!r}, "
                 f"out_kind={self.out_kind!r}, kernel_size={self.kernel_size}, stride={self.stride}, "
-                f"bias={self.bias is not None}, vertex_mode={self.vertex_mode!r}")
+                f"bias={self.bias is not None}, vertex_mode={self.vertex_mode!r}"
+                + ("" if self.fix_output else ", fix_output=False"))
 
 
 def _alias(name: str, in_kind: str, out_kind: str, doc: str) -> type:
     def __init__(self, in_channels: int, out_channels: int, r: int, kernel_size: int = 3, stride: int = 1,
-                 bias: bool = True, vertex_mode: str = "zero"):
+                 bias: bool = True, vertex_mode: str = "zero", *, fix_output: bool = True):
         IcoConv.__init__(self, in_channels, out_channels, r, in_kind, out_kind, kernel_size, stride, bias,
-                         vertex_mode)
+                         vertex_mode, fix_output=fix_output)
 
     return type(name, (IcoConv,), {"__init__": __init__, "__doc__": doc, "__module__": __name__})
 

@@ -381,9 +381,11 @@ class _CurvatureMSE(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, pred, target, topo, eps):
-        Kp, saved_p = _curvature_forward(pred, topo, eps)
-        Kt, saved_t = _curvature_forward(target, topo, eps)
-        diff = Kp - Kt
+        B = pred.shape[0]
+        # one pass over both meshes (half the ops of two calls; each sample is computed independently)
+        K, saved = _curvature_forward(torch.cat([pred, target]), topo, eps)
+        saved_p, saved_t = tuple(t[:B] for t in saved), tuple(t[B:] for t in saved)
+        diff = K[:B] - K[B:]
         ctx.topo, ctx.eps, ctx.n_vertices = topo, eps, pred.shape[1]
         ctx.saved = (saved_p if ctx.needs_input_grad[0] else None, saved_t if ctx.needs_input_grad[1] else None)
         ctx.save_for_backward(diff)
@@ -405,7 +407,8 @@ def _curvature_mse(pred: torch.Tensor, target: torch.Tensor, topo: EdgeTopology,
     if torch.is_grad_enabled() and (pred.requires_grad or target.requires_grad):
         return _CurvatureMSE.apply(pred, target, topo, eps)
     with torch.no_grad():
-        return (_curvature_forward(pred, topo, eps)[0] - _curvature_forward(target, topo, eps)[0]).square().mean()
+        K = _curvature_forward(torch.cat([pred, target]), topo, eps)[0]
+        return (K[: pred.shape[0]] - K[pred.shape[0] :]).square().mean()
 
 
 def edge_mean_curvature(V: torch.Tensor, faces: object, eps: float = DEFAULT_EPS) -> torch.Tensor:

@@ -42,9 +42,13 @@ def _check_delta(delta: object) -> float:
 def _normal_term(pred: torch.Tensor, target: torch.Tensor, faces: torch.Tensor, eps: float,
                  delta: float) -> torch.Tensor:
     """:math:`L_{nrm}` of checked ``(B, N_v, 3)`` tensors over ``faces`` (F, 3), a ``()`` tensor."""
-    n_p, _ = _face_normals(pred, faces, eps)  # (B, F, 3)
-    with torch.no_grad():
-        n_t, _ = _face_normals(target, faces, eps)  # (B, F, 3)
+    if torch.is_grad_enabled() and pred.requires_grad:
+        n_p, _ = _face_normals(pred, faces, eps)  # (B, F, 3)
+        with torch.no_grad():
+            n_t, _ = _face_normals(target, faces, eps)  # (B, F, 3)
+    else:  # both meshes in one pass (each sample is computed independently)
+        n = _face_normals(torch.cat([pred, target]), faces, eps)[0]
+        n_p, n_t = n[: pred.shape[0]], n[pred.shape[0] :]
     d2 = (n_p - n_t).square().sum(-1)  # (B, F)
     return (torch.sqrt(d2 + delta * delta) - delta).mean()
 

@@ -17,12 +17,12 @@ PAPER_WIDTHS = (28, 44, 71, 114)
 
 
 class _Block(nn.Sequential):
-    """Equivariant conv + IcoBatchNorm (statistics shared over the 6 orientations) + ReLU."""
+    """Equivariant conv + IcoBatchNorm (statistics shared over the 6 orientations) + ReLU (fused into the norm)."""
 
     def __init__(self, cin, cout, r, in_kind="regular", stride=1, vertex_mode="mean"):
         conv = icoconv.IcoConv(cin, cout, r, in_kind=in_kind, out_kind="regular", kernel_size=3, stride=stride,
-                               vertex_mode=vertex_mode)
-        super().__init__(conv, icoconv.IcoBatchNorm(cout, "regular"), nn.ReLU())
+                               vertex_mode=vertex_mode, fix_output=False)
+        super().__init__(conv, icoconv.IcoBatchNorm(cout, "regular", fuse_relu=True))
         self.r_out = conv.r_out
 
 
@@ -47,7 +47,10 @@ class IMDNet(nn.Module):
 
     The head is an equivariant 1×1 R2S convolution to the 3 displacement channels, initialised to zero (an
     untrained model returns its input); the poles take the mean of their 5 neighbours. Every layer is exactly
-    equivariant under the 60 grid rotations.
+    equivariant under the 60 grid rotations. Only the head applies the pentagon policy to its output: every other
+    layer's output reaches the head or a padded (3×3) convolution through pointwise layers only, and the padding
+    replaces the pentagons (``fix_output=False`` in :class:`icoconv.IcoConv`), so the policy there would be
+    overwritten unread.
 
     Parameters
     ----------
@@ -119,9 +122,11 @@ class IMDNet(nn.Module):
                 self.proj.append(nn.Identity())
                 cin = widths[k + 1] + widths[k]
             else:
-                self.proj.append(icoconv.R2R(widths[k + 1], widths[k], coarse, kernel_size=1, vertex_mode=vertex_mode))
+                self.proj.append(icoconv.R2R(widths[k + 1], widths[k], coarse, kernel_size=1, vertex_mode=vertex_mode,
+                                             fix_output=False))
                 cin = widths[k]
-            self.up.append(icoconv.IcoUpsample(coarse, "regular", vertex_mode) if pooling else nn.Identity())
+            self.up.append(icoconv.IcoUpsample(coarse, "regular", vertex_mode, fix_output=False) if pooling
+                           else nn.Identity())
             self.dec.append(_Block(cin, widths[k], fine, vertex_mode=vertex_mode))
         self.head = icoconv.R2S(widths[0], 3, r, kernel_size=1, vertex_mode=vertex_mode)
         with torch.no_grad():  # start as the identity map: the network learns a correction of its input
