@@ -3,10 +3,10 @@
 Tables printed:
   1. training step (forward + backward + Adam) time and peak RSS at r=5 and r=6, batch 8, paper widths;
   2. `imdnet.denoise.run` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
-     at and at r=6 (each once), and on a noisy procedural CAD part (`cad_shape(1001)`, ~15k vertices, b = 0.1:
-     the guided transfer's slowest case, its filter running to the iteration cap) at the model's r: time and
-     peak RSS per stage (targets on the 2-core reference machine: <= 5 s end to end at r=6, the "transfer"
-     stage <= 1 s).
+     at and at r=6 (each once), and on a noisy procedural CAD part (`cad_shape(1001)`, ~15k vertices, b = 0.1
+     and 0.5: the guided transfer's two slow cases, the crease rule to its iteration cap and with patch
+     guidance) at the model's r: time and peak RSS per stage, and the normal filter's own time (targets on the
+     2-core reference machine: <= 5 s end to end at r=6, the filter <= 1 s).
 
 Usage: python bench/bench_imdnet.py [--levels 5,6] [--batch 8] [--skip-train] [--skip-denoise]
 """
@@ -64,7 +64,9 @@ def denoise_run(mesh: str, r: int | None) -> None:
     res = run(V, F, model, progress=lambda stage, frac: rss.__setitem__(stage.split(" ")[0], _rss_mb()))
     total = time.perf_counter() - t
     parts = " ".join(f"{k} {v:.2f}s/{rss.get(k, float('nan')):.0f}MB" for k, v in res.seconds.items())
-    print(f"| {Path(mesh).stem} | {len(V)} | {res.r} | {total:.2f} | {parts} | {_rss_mb():.0f} |", flush=True)
+    filt = f"{res.filter['seconds']:.2f}" if res.filter else "-"
+    print(f"| {Path(mesh).stem} | {len(V)} | {res.r} | {total:.2f} | {parts} | {filt} | {_rss_mb():.0f} |",
+          flush=True)
 
 
 def main():
@@ -101,7 +103,8 @@ def main():
         entries = json.loads((SHARED / "manifest.json").read_text())
         mesh = min(entries, key=lambda e: abs(e["vertices"] - 15_000))
         print("\n## imd denoise end to end (fresh process each; stage: seconds / peak RSS after it)")
-        print("| mesh | vertices | r | total s | stages | peak RSS MB |\n|---|---|---|---|---|---|")
+        print("| mesh | vertices | r | total s | stages | filter s (in transfer) | peak RSS MB |\n"
+              "|---|---|---|---|---|---|---|")
         from imdnet.checkpoint import load_model
 
         model, info = load_model(DEFAULT_MODEL)
@@ -116,9 +119,10 @@ def main():
 
         V, F = cad_shape(1001, n_vertices=15_000)
         with tempfile.TemporaryDirectory() as tmp:
-            part = Path(tmp) / "cad1001_b0.1.ply"
-            save_mesh(part, gaussian_normal_noise(V, F, 0.1, seed=0), F)
-            subprocess.run([*me, "--_denoise", str(part), str(model.r)], check=True)
+            for b in (0.1, 0.5):
+                part = Path(tmp) / f"cad1001_b{b}.ply"
+                save_mesh(part, gaussian_normal_noise(V, F, b, seed=0), F)
+                subprocess.run([*me, "--_denoise", str(part), str(model.r)], check=True)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from imdnet.baselines._mesh import (
     per_face_normals,
     vertex_update,
 )
-from imdnet.baselines.guided import _guidance_normals, _patch_pairs, _radius_neighbourhood
+from imdnet.baselines.guided import _guidance_normals, _patches, _radius_neighbourhood
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
 
@@ -250,7 +250,7 @@ def test_gnf_guidance_matches_loop(mesh):
     V, F = (noisy_sphere()[:2]) if mesh == "sphere" else open_noisy_cap()
     n = len(V)
     N, A = per_face_normals(V, F), 0.5 * doublearea(V, F)
-    G = _guidance_normals(N, A, _patch_pairs(face_adjacency(F, n, "vertex"), face_adjacency(F, n, "edge")))
+    G = _guidance_normals(N, A, _patches(face_adjacency(F, n, "vertex"), face_adjacency(F, n, "edge")))
     G_ref = ref_guidance(V, F)
     np.testing.assert_allclose(G, G_ref, rtol=0, atol=1e-12)
     # the guidance is not just the mean of the face's own patch: some faces pick a neighbour's patch

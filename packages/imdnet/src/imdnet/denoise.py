@@ -79,7 +79,8 @@ class DenoiseResult:
         "smooth", and ``crease_angle``, the median dihedral angle that decided it), ``normal_iters_max``, the
         normal iterations done (``normal_iters``, fewer when the stopping rule or the referee ended the filter),
         ``residual`` (the vertices' RMS displacement along the normals / the estimated noise) and ``refused``
-        (the referee kept a weaker filter: one round, ``normal_iters`` iterations).
+        (the referee kept a weaker filter: one round, ``normal_iters`` iterations); ``seconds``, the filter's own
+        wall time (part of the "transfer" stage, which also holds the noise estimate and the guidance).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
     """
@@ -280,7 +281,9 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         noise = estimate_noise(Vn, Fc)
         b = noise if guided["strength"] == "auto" else guided["strength"]
         G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
+        t_filter = time.perf_counter()
         filtered, params = adaptive_filter(Vn, Fc, G, b, max_vertex_iters=refine, **guided["overrides"])
+        t_filter = time.perf_counter() - t_filter
         out_clean = filtered.vertices
         if filtered.refused:
             notes.append(f"the filter set for b = {b:.3f} moved the normals away from the network's field; "
@@ -290,7 +293,8 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
             notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
                          "check the result")
         params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],
-                  "normal_iters": filtered.normal_iters, "residual": filtered.residual, "refused": filtered.refused}
+                  "normal_iters": filtered.normal_iters, "residual": filtered.residual, "refused": filtered.refused,
+                  "seconds": t_filter}
     elif transfer == "normals":
         out_clean = Vn.copy()
     else:

@@ -43,7 +43,7 @@ from imdnet.baselines._mesh import (
     vertex_adjacency,
     vertex_update,
 )
-from imdnet.baselines.guided import _guidance_normals, _patch_pairs
+from imdnet.baselines.guided import _guidance_normals, _patches
 
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
            "adaptive_filter", "median_dihedral", "Filtered", "STRENGTH_TABLE", "CREASE_ANGLE", "CHECKPOINTS",
@@ -399,7 +399,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     def residual(Y):
         return float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - X, Nv) ** 2)) / sigma) if noise else float("nan")
 
-    patches = None if sigma_p == np.inf else _patch_pairs(vertex_ring, edge)
+    patches = None if sigma_p == np.inf else _patches(vertex_ring, edge)
     Y, done = X, 0
     for _ in range(rounds):
         N = per_face_normals(Y, F)  # (m, 3)

@@ -10,8 +10,10 @@ relative edge saliency.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 from scipy import sparse
 
@@ -32,19 +34,6 @@ __all__ = ["guided_normal_filter"]
 
 #: ε of the relative edge saliency R(P) = max φ / (ε + Σ φ) (value of the authors' code).
 SALIENCY_EPS = 1e-9
-
-
-class _Patches(NamedTuple):
-    """Candidate patches ``P_k`` (vertex ring of face ``k`` plus ``k``) and their face pairs."""
-
-    P: sparse.csr_matrix  # (m, m) pattern, row k = members of P_k, sorted, diagonal included
-    a: np.ndarray  # (u,) first face of each distinct pair (a < b) met in some patch
-    b: np.ndarray  # (u,) second face
-    pair: np.ndarray  # (p,) distinct pair of every (patch, pair) incidence, sorted by patch
-    starts: np.ndarray  # (q,) first incidence of each patch that has a pair
-    owners: np.ndarray  # (q,) those patches
-    inner: np.ndarray  # (p,) bool: the pair shares an edge (an inner edge of the patch)
-    inner_k: np.ndarray  # (p_inner,) patch of each inner-edge incidence
 
 
 def _rows(A: sparse.csr_matrix) -> np.ndarray:
@@ -79,72 +68,91 @@ def _radius_neighbourhood(C: np.ndarray, ring: sparse.csr_matrix, radius: float)
         S = T
 
 
-def _patch_pairs(ring: sparse.csr_matrix, edge: sparse.csr_matrix) -> _Patches:
-    """All unordered face pairs inside every candidate patch, flagged when they share an edge.
+class _Patches(NamedTuple):
+    """The candidate patches of the guidance: ``P_k`` = the vertex ring of face ``k`` plus ``k`` (row ``k`` of
+    ``indptr`` / ``indices``, sorted), and every face's edge-adjacent faces (``eptr`` / ``eidx``)."""
 
-    Patches are grouped by size so that each group is one dense gather (a loop over the few distinct sizes).
-    """
-    m = ring.shape[0]
-    P = (ring + sparse.identity(m, format="csr")).tocsr()
-    P.data[:] = 1.0
+    indptr: np.ndarray
+    indices: np.ndarray
+    eptr: np.ndarray
+    eidx: np.ndarray
+
+
+def _patches(ring: sparse.csr_matrix, edge: sparse.csr_matrix) -> _Patches:
+    """:class:`_Patches` from the vertex-ring and edge adjacency of the faces (CSR, any diagonal)."""
+    P = (ring + sparse.identity(ring.shape[0], format="csr")).tocsr()
     P.sort_indices()
-    sizes = np.diff(P.indptr)
-    ks, As, Bs = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
-    for L in np.unique(sizes):
-        if L < 2:
-            continue
-        rows = np.flatnonzero(sizes == L)
-        members = P.indices[P.indptr[rows][:, None] + np.arange(L)]  # (r, L), sorted in each row
-        s, t = np.triu_indices(int(L), 1)
-        ks.append(np.repeat(rows, s.size))
-        As.append(members[:, s].ravel().astype(np.int64))
-        Bs.append(members[:, t].ravel().astype(np.int64))
-    k, a, b = np.concatenate(ks), np.concatenate(As), np.concatenate(Bs)
-    order = np.argsort(k, kind="stable")
-    k, keys = k[order], a[order] * m + b[order]
-    uniq, pair = np.unique(keys, return_inverse=True)  # neighbouring patches share most of their pairs
-    E = sparse.triu(edge, k=1).tocoo()
-    inner = np.isin(keys, E.row.astype(np.int64) * m + E.col)
-    owners, starts = np.unique(k, return_index=True)
-    return _Patches(P, uniq // m, uniq % m, pair.ravel(), starts, owners, inner, k[inner])
-
-
-def _consistency(N: np.ndarray, patches: _Patches) -> np.ndarray:
-    r"""(m,) consistency measure :math:`H(P_k) = D(P_k)\, R(P_k)` of every candidate patch.
-
-    :math:`D` is the largest normal difference :math:`\|n_a - n_b\|` over the faces of the patch,
-    :math:`R = \max_e \varphi(e) / (\varepsilon + \sum_e \varphi(e))` over its inner edges ``e`` (both incident
-    faces in the patch), :math:`\varphi(e) = \|n_{e_1} - n_{e_2}\|`. A patch without inner edges gets ``R = 0``.
-    """
-    m = N.shape[0]
-    diff = N[patches.a] - N[patches.b]  # (u, 3)
-    d = np.sqrt(np.einsum("ij,ij->i", diff, diff))[patches.pair]  # (p,) sorted by patch
-    D = np.zeros(m)
-    if d.size:
-        D[patches.owners] = np.maximum.reduceat(d, patches.starts)
-    di = d[patches.inner]
-    phi_max = np.zeros(m)
-    np.maximum.at(phi_max, patches.inner_k, di)
-    phi_sum = np.bincount(patches.inner_k, weights=di, minlength=m)
-    return D * phi_max / (phi_sum + SALIENCY_EPS)
+    E = edge.tocsr()
+    return _Patches(P.indptr.astype(np.int64), P.indices.astype(np.int64), E.indptr.astype(np.int64),
+                   E.indices.astype(np.int64))
 
 
 def _guidance_normals(N: np.ndarray, areas: np.ndarray, patches: _Patches) -> np.ndarray:
-    """(m, 3) guidance normals: the area-weighted mean normal of the most consistent patch containing each face.
+    r"""(m, 3) guidance normals: the area-weighted mean normal of the most consistent patch containing each face.
 
-    The candidates of face ``i`` are the patches ``P_k`` centred at ``i`` and at the faces ``k`` of its vertex
-    ring (row ``i`` of ``patches.P``); the smallest :math:`H` wins, ties going to the smallest face index ``k``.
+    Patch :math:`P_k` has the consistency :math:`H(P_k) = D(P_k)\, R(P_k)`: :math:`D` is the largest normal
+    difference :math:`\|n_a - n_b\|` over its faces, :math:`R = \max_e \varphi(e) / (\varepsilon + \sum_e
+    \varphi(e))` over its inner edges ``e`` (both incident faces in the patch), :math:`\varphi(e) =
+    \|n_{e_1} - n_{e_2}\|` (``R = 0`` without inner edges). The candidates of face ``i`` are the patches of
+    ``i`` and of the faces of its vertex ring; the smallest :math:`H` wins, ties going to the smallest face
+    index. A patch whose weighted normals sum to zero gives a zero row.
     """
-    P = patches.P
-    m = N.shape[0]
-    H = _consistency(N, patches)  # (m,)
-    W = sparse.csr_matrix((areas[P.indices], P.indices, P.indptr), shape=P.shape)
-    mean = _normalize_rows(W @ N, np.zeros_like(N))  # (m, 3) mean normal of every patch
-    Hc = H[P.indices]  # (nnz,) consistency of each candidate
-    best = np.minimum.reduceat(Hc, P.indptr[:-1])  # every row holds at least its own face
-    cand = np.where(Hc == best[_rows(P)], P.indices, m)
-    kstar = np.minimum.reduceat(cand, P.indptr[:-1])  # (m,)
-    return mean[kstar]
+    return _guidance_kernel(patches.indptr, patches.indices, patches.eptr, patches.eidx,
+                            np.ascontiguousarray(N, dtype=np.float64), np.ascontiguousarray(areas, dtype=np.float64),
+                            SALIENCY_EPS)
+
+
+@nb.njit(cache=True)
+def _guidance_kernel(indptr, indices, eptr, eidx, N, areas, eps):
+    m = len(indptr) - 1
+    H = np.empty(m)
+    mean = np.zeros((m, 3))
+    for k in range(m):
+        s, e = indptr[k], indptr[k + 1]
+        D = 0.0
+        phi_max = 0.0
+        phi_sum = 0.0
+        for p in range(s, e):
+            a = indices[p]
+            for q in range(p + 1, e):
+                b = indices[q]
+                d0, d1, d2 = N[a, 0] - N[b, 0], N[a, 1] - N[b, 1], N[a, 2] - N[b, 2]
+                D = max(D, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+            for q in range(eptr[a], eptr[a + 1]):  # inner edges (a, b), a < b, both in the patch
+                b = eidx[q]
+                if b <= a:
+                    continue
+                lo, hi = s, e  # binary search of b in the sorted row
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if indices[mid] < b:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo < e and indices[lo] == b:
+                    d0, d1, d2 = N[a, 0] - N[b, 0], N[a, 1] - N[b, 1], N[a, 2] - N[b, 2]
+                    d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    phi_sum += d
+                    phi_max = max(phi_max, d)
+        H[k] = D * phi_max / (phi_sum + eps)
+        s0 = s1 = s2 = 0.0
+        for p in range(s, e):
+            j = indices[p]
+            s0 += areas[j] * N[j, 0]
+            s1 += areas[j] * N[j, 1]
+            s2 += areas[j] * N[j, 2]
+        norm = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        if norm > 0.0:
+            mean[k, 0], mean[k, 1], mean[k, 2] = s0 / norm, s1 / norm, s2 / norm
+    out = np.empty((m, 3))
+    for i in range(m):
+        best, kbest = np.inf, i
+        for p in range(indptr[i], indptr[i + 1]):  # sorted: the first of equal H has the smallest index
+            k = indices[p]
+            if H[k] < best:
+                best, kbest = H[k], k
+        out[i, 0], out[i, 1], out[i, 2] = mean[kbest, 0], mean[kbest, 1], mean[kbest, 2]
+    return out
 
 
 def _joint_bilateral_step(N: np.ndarray, G: np.ndarray, areas: np.ndarray, C: np.ndarray,
@@ -240,7 +248,7 @@ def guided_normal_filter(V: np.ndarray, F: np.ndarray, radius: float = 2.0, sigm
     if not np.isfinite(l_c) or l_c <= 0:  # no edge-adjacent faces: nothing to filter against
         return X
     nbr = _radius_neighbourhood(C, ring, radius * l_c)
-    patches = _patch_pairs(ring, edge)
+    pat = _patches(ring, edge)
     for _ in range(normal_iters):
         N = per_face_normals(X, F)
         areas = 0.5 * doublearea(X, F)
@@ -248,7 +256,7 @@ def guided_normal_filter(V: np.ndarray, F: np.ndarray, radius: float = 2.0, sigm
         sigma_s = mean_adjacent_distance(C, edge)
         if not sigma_s > 0:  # the mesh has collapsed to a point
             break
-        G = _guidance_normals(N, areas, patches)
+        G = _guidance_normals(N, areas, pat)
         N = _joint_bilateral_step(N, G, areas, C, nbr, sigma_s, sigma_r)
         X = vertex_update(X, F, N, vertex_iters)
     return X
