@@ -72,6 +72,8 @@ def train_command(
                                    "split of the names, 20 %)."),
     init: Path = typer.Option(None, "--init", help="Start from this model's weights (fine-tuning; same "
                               "architecture and widths, any -r)."),
+    snapshot_every: int = typer.Option(0, "--snapshot-every", help="Also keep every K-th epoch's model as "
+                                       "OUT/epochs/epoch_NNNN.safetensors (0: never)."),
 ) -> None:
     """Train IMD-Net (paper defaults); resumable; under torchrun it runs DDP."""
     import os
@@ -86,7 +88,7 @@ def train_command(
         # every option is checked before anything is read or made: a refused run leaves no folder behind
         _check_numbers(r=(r, 1), epochs=(epochs, 1), batch_size=(batch_size, 1), lr=(lr, "0"), alpha=(alpha, 0),
                        normal_weight=(normal_weight, 0), samples_per_shape=(samples_per_shape, 1), seed=(seed, 0),
-                       max_steps_per_epoch=(max_steps, 0))
+                       max_steps_per_epoch=(max_steps, 0), snapshot_every=(snapshot_every, 0))
         if r > 8:
             raise UserError(f"-r must be in 1..8, got {r}")
         check_device(device)
@@ -115,7 +117,7 @@ def train_command(
                           noise_levels=_levels(noise),
                           samples_per_shape=samples_per_shape, seed=seed, device=dev, amp=amp,
                           max_steps_per_epoch=max_steps, param_source=param_source,
-                          init=str(init) if init is not None else "",
+                          init=str(init) if init is not None else "", snapshot_every=snapshot_every,
                           val_shapes=[n for n in val_shapes.split(",") if n])
         cfg.model()  # the architecture's own checks (e.g. -r too small for the number of --widths)
 

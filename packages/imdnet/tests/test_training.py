@@ -127,6 +127,22 @@ def test_init_starts_from_another_models_weights_at_another_level(tiny_dataset, 
         train(_cfg(tiny_dataset, tmp_path / "run2", epochs=1, init=str(tmp_path / "other.safetensors")))
 
 
+def test_snapshots_and_steps_counted_over_every_stage(tiny_dataset, tmp_path):
+    state = train(_cfg(tiny_dataset, tmp_path / "a", epochs=3, snapshot_every=2))
+    snaps = sorted(p.name for p in (tmp_path / "a" / "epochs").iterdir())
+    assert snaps == ["epoch_0001.safetensors"]  # epochs 0, 1, 2: only the 2nd is a multiple of 2
+    per_epoch = state["step"] // 3
+    assert per_epoch > 0 and state["step"] == 3 * per_epoch
+    _, info = load_model(tmp_path / "a" / "epochs" / snaps[0])
+    assert info["epoch"] == 1 and info["steps"] == 2 * per_epoch
+    # a run started from that model counts its steps on top of the model's own
+    train(_cfg(tiny_dataset, tmp_path / "b", epochs=1, init=str(tmp_path / "a" / "epochs" / snaps[0])))
+    _, info = load_model(tmp_path / "b" / "best.safetensors")
+    assert info["steps"] == 3 * per_epoch
+    with pytest.raises(ValueError, match="snapshot_every"):
+        train(_cfg(tiny_dataset, tmp_path / "c", epochs=1, snapshot_every=-1))
+
+
 def test_init_warns_when_its_validation_shapes_would_train(tiny_dataset, tmp_path):
     names = sorted(f.stem for f in Path(tiny_dataset).glob("*.npz"))
     save_model(tmp_path / "source.safetensors", IMDNet(r=2, widths=(4, 6)), {"val_shapes": names})

@@ -65,6 +65,9 @@ class TrainConfig:
     # shapes validate and every other one trains (a fixed held-out set when shapes are added to a dataset)
     val_shapes: list = field(default_factory=list)
     init: str = ""  # a model file whose weights start a new run (fine-tuning, e.g. at another r)
+    # every this many epochs the model is also kept as out/epochs/epoch_NNNN.safetensors (0: never), so that a
+    # checkpoint can be chosen afterwards by measures too slow to run every epoch
+    snapshot_every: int = 0
 
     def model(self) -> IMDNet:
         return IMDNet(r=self.r, widths=tuple(self.widths), arch=self.arch, features=self.features)
@@ -176,10 +179,11 @@ def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
     return torch.stack(per).mean()
 
 
-def _init_from(model: IMDNet, cfg: TrainConfig) -> list:
+def _init_from(model: IMDNet, cfg: TrainConfig) -> tuple[list, int]:
     """Start from another model's weights: same architecture and widths, any level (the weights do not
     depend on r). A resumed run then overwrites them with its checkpoint. Returns that model's validation shapes
-    (its ``val_shapes`` metadata; empty when it has none)."""
+    (its ``val_shapes`` metadata; empty when it has none) and the optimizer steps it was trained for (its
+    ``steps``; 0 when it does not say)."""
     from imdnet.checkpoint import ModelFileError, load_model
 
     other, info = load_model(cfg.init)
@@ -189,7 +193,7 @@ def _init_from(model: IMDNet, cfg: TrainConfig) -> list:
                              f"features={other.features}; this run needs arch={model.arch}, "
                              f"widths={tuple(model.widths)}, features={model.features}")
     model.load_state_dict(other.state_dict())
-    return list(info.get("val_shapes", []))
+    return list(info.get("val_shapes", [])), int(info.get("steps", 0))
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
@@ -216,6 +220,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {cfg.loss_weighting!r}")
     if not (math.isfinite(cfg.normal_weight) and cfg.normal_weight >= 0):
         raise ValueError(f"normal_weight must be finite and >= 0, got {cfg.normal_weight}")
+    if not (isinstance(cfg.snapshot_every, int) and cfg.snapshot_every >= 0):
+        raise ValueError(f"snapshot_every must be an integer >= 0, got {cfg.snapshot_every!r}")
     if cfg.features not in FEATURES:
         raise ValueError(f"features must be one of {FEATURES}, got {cfg.features!r}")
     files = _dataset_files(cfg)
@@ -236,8 +242,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         if val_names else None
     torch.manual_seed(cfg.seed)
     model = cfg.model().to(device)
+    steps_before = 0  # the optimizer steps of the --init model (and of the models it started from)
     if cfg.init:
-        held_out = sorted(set(_init_from(model, cfg)) & set(train_names))
+        init_val, steps_before = _init_from(model, cfg)
+        held_out = sorted(set(init_val) & set(train_names))
         if held_out and not cfg.val_shapes:
             warnings.warn(f"--init {cfg.init}: {len(held_out)} of its validation shapes are training shapes of "
                           f"this run ({', '.join(held_out[:5])}{', ...' if len(held_out) > 5 else ''}): pass "
@@ -304,11 +312,15 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
                                  "val": val, "seconds": time.perf_counter() - t0})
         if rank == 0:
             improved = val is not None and val["loss"] < state["best_val"]
+            info = {"epoch": epoch, "steps": steps_before + state["step"], "val": val, "config": asdict(cfg),
+                    "train_shapes": train_names, "val_shapes": val_names}
             if improved:
                 state["best_val"] = val["loss"]
                 state["best_epoch"] = epoch
-                save_model(out / "best.safetensors", model, {"epoch": epoch, "val": val, "config": asdict(cfg),
-                                                             "train_shapes": train_names, "val_shapes": val_names})
+                save_model(out / "best.safetensors", model, info)
+            if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
+                (out / "epochs").mkdir(exist_ok=True)
+                save_model(out / "epochs" / f"epoch_{epoch:04d}.safetensors", model, info)
             save_checkpoint(out / "last", model, opt, state)
             if progress:
                 progress({"epoch": epoch, "val": val, "train_loss": state["history"][-1]["train_loss"]})
