@@ -1,0 +1,120 @@
+"""Which model makes the better `imd denoise`? Validation measures of the model issue, for several model files.
+
+For every model given (e.g. a run's `epochs/epoch_*.safetensors`, its `best.safetensors` and the shipped default),
+on the validation shapes (the shared meshes among the first model's `val_shapes`, and with --real-cad DIR the
+validation parts of `imd dataset cad`'s `split.json`), at every noise level b (the noise of `imd bench`,
+`imdnet.benchmark.noisy_copy`, seed 0; meshes normalised to a bbox diagonal of 1):
+  field       E_θ of the network's icosphere output against the *clean surface* at the corresponding points
+              (`DenoiseResult.surface_normals_of`; "field noisy": the noisy remeshing's, what the network got);
+  imd E_θ     `imdnet.denoise.run` with its defaults (guided transfer) in the user's connectivity, and its E_D.
+The spherical maps of the noisy copies are shared by every model (cached with --cache), so only the network and
+the transfer run per model. Prints the mean per (model, group, b), then one line per model with the mean over
+groups and levels of each measure's ratio to the first model's (below 1: better than the first).
+
+Usage: python bench/eval_checkpoints.py MODEL [MODEL ...] [--real-cad DIR] [--levels 0.1,0.2,0.5] [--cache DIR]
+                                        [--shapes a,b] [--max-parts N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from _noisy import noisy_map
+from eval_denoise import surface_angle
+from eval_guided import SHARED, normalised
+
+from imdnet.benchmark import noisy_copy
+from imdnet.checkpoint import load_model
+from imdnet.denoise import run
+from imdnet.metrics import angular_error, distance_error
+from sphparam import validate_mesh
+from sphparam.io import load_mesh
+
+
+def shapes(names: set, real_cad: str, max_parts: int) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """(group, name, V, F) of the validation scans among ``names`` and the real CAD validation parts."""
+    out = []
+    if (SHARED / "manifest.json").exists():
+        for e in json.loads((SHARED / "manifest.json").read_text()):
+            if e["name"] in names:
+                out.append(("shared", e["name"], *load_mesh(SHARED / e["file"])))
+    if real_cad:
+        root = Path(real_cad)
+        split = json.loads((root / "split.json").read_text())
+        parts = [p for p in split["parts"] if p["name"] in split["val"]]
+        for part in parts[: max_parts or None]:
+            files = [f for f in part["files"] if f and (root / f).exists()]
+            if files:
+                out.append(("real cad", Path(part["name"]).stem, *load_mesh(root / files[0])))
+    return out
+
+
+def label(path: str) -> str:
+    p = Path(path)
+    return f"{p.parent.name}/{p.name}"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("models", nargs="+")
+    ap.add_argument("--levels", default="0.1,0.2,0.5")
+    ap.add_argument("--shapes", default="", help="shared mesh names (default: the first model's val_shapes)")
+    ap.add_argument("--real-cad", default="", help="folder made by `imd dataset cad` (its validation parts)")
+    ap.add_argument("--max-parts", type=int, default=0, help="at most this many real CAD parts (0: all)")
+    ap.add_argument("--cache", default="", help="folder for the noisy copies' spherical maps")
+    args = ap.parse_args()
+    levels = [float(x) for x in args.levels.split(",")]
+    cache = Path(args.cache) if args.cache else None
+    models = [load_model(m) for m in args.models]
+    names = set(args.shapes.split(",")) if args.shapes else set(models[0][1].get("val_shapes", []))
+    cases = []
+    for group, name, V, F in shapes(names, args.real_cad, args.max_parts):
+        V, F, _ = validate_mesh(V, F, orient=True)
+        V = normalised(V)
+        for b in levels:
+            noisy = noisy_copy(V, F, b, 0, name)
+            cases.append((group, name, b, V, F, noisy, noisy_map(name, noisy, F, b, 0, cache)))
+    print(f"{len(cases)} cases: " + ", ".join(f"{g} {sum(c[0] == g for c in cases) // len(levels)}"
+                                              for g in ("shared", "real cad")))
+    rows = []
+    for path, (model, info) in zip(args.models, models):
+        for group, name, b, V, F, noisy, S in cases:
+            res = run(noisy, F, model, parametrization=S)
+            gt = res.surface_normals_of(V)
+            rows.append({"model": path, "group": group, "b": b, "mesh": name,
+                         "field_noisy": surface_angle(res.remeshed, res.icosphere_faces, gt),
+                         "field": surface_angle(res.icosphere_vertices, res.icosphere_faces, gt),
+                         "imd": float(angular_error(res.vertices, V, F)),
+                         "E_D": float(distance_error(res.vertices, V)),
+                         "noisy": float(angular_error(noisy, V, F))})
+        print(f"done {path} (steps {info.get('steps', '?')}, epoch {info.get('epoch', '?')})", flush=True)
+    print("\n| model | group | b | meshes | E_θ noisy | field noisy | field | imd E_θ | imd E_D |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    means = {}
+    for path in args.models:
+        for group in ("shared", "real cad"):
+            for b in levels:
+                sel = [r for r in rows if r["model"] == path and r["group"] == group and r["b"] == b]
+                if not sel:
+                    continue
+                m = {k: float(np.mean([r[k] for r in sel])) for k in ("noisy", "field_noisy", "field", "imd", "E_D")}
+                means[path, group, b] = m
+                print(f"| {label(path)} | {group} | {b:g} | {len(sel)} | {m['noisy']:.2f} | "
+                      f"{m['field_noisy']:.2f} | {m['field']:.2f} | {m['imd']:.2f} | {m['E_D']:.2e} |")
+    print("\n| model | field / first's | imd E_θ / first's | imd E_D / first's | field ≥ 30 % below first's, "
+          "every cell |\n|---|---|---|---|---|")
+    first = args.models[0]
+    for path in args.models:
+        keys = [k[1:] for k in means if k[0] == path]
+        ratio = {q: float(np.mean([means[(path, *k)][q] / means[(first, *k)][q] for k in keys]))
+                 for q in ("field", "imd", "E_D")}
+        ok = all(means[(path, *k)]["field"] <= 0.7 * means[(first, *k)]["field"] for k in keys)
+        print(f"| {label(path)} | {ratio['field']:.3f} | {ratio['imd']:.3f} | {ratio['E_D']:.3f} | "
+              f"{'yes' if ok else 'no'} |")
+
+
+if __name__ == "__main__":
+    main()
