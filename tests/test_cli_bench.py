@@ -158,8 +158,9 @@ def test_a_bad_mesh_is_reported_and_the_others_are_scored(setup, tmp_path):
     save_mesh(mixed / "blob0.ply", *blob(0, level=3))
     save_mesh(mixed / "ring.ply", *torus())
     res = _bench(root, mixed, model, tmp_path / "out", "--render-meshes", "0")
-    assert res.exit_code == 1
+    assert res.exit_code == 2  # a partial failure, as `imd dataset build`
     assert "ring" in res.stderr and "genus" in res.stderr.lower()
+    assert res.stderr.strip().splitlines()[-1].startswith("imd: error: 1 of 2 meshes failed")
     assert {r["mesh"] for r in _csv(tmp_path / "out" / "results.csv")} == {"blob0"}
     assert json.loads((tmp_path / "out" / "bench.json").read_text())["failed"][0]["mesh"] == "ring"
 

@@ -25,10 +25,12 @@ def parts(tmp_path):
 
 
 def _one_line_error(res, message):
+    """Exit 2 and one error line, the last on stderr; above it only the progress lines ``[k/n] ...``."""
     assert "Traceback" not in res.output + res.stderr
     assert res.exit_code == 2, (res.output, res.stderr)
     lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("imd: error:") and message in lines[0], res.stderr
+    assert lines[-1].startswith("imd: error:") and message in lines[-1], res.stderr
+    assert all(x.startswith("[") for x in lines[:-1]), res.stderr
 
 
 @pytest.mark.parametrize("value, message", [("15k", "--vertices must be comma-separated integers, got '15k'"),
@@ -54,10 +56,10 @@ def test_tiny_folder_end_to_end(parts, tmp_path, monkeypatch):
     out = tmp_path / "out"
     res = runner.invoke(app, ["dataset", "cad", str(parts), "-o", str(out), "--vertices", "1000"])
     assert res.exit_code == 0, (res.output, res.stderr)
-    assert "[1/1] remeshed block.ply (" in res.output and "1 remeshed, 0 kept, 0 failed" in res.output
+    assert "[1/1] remeshed block.ply (" in res.stderr and "1 remeshed, 0 kept, 0 failed" in res.stdout
     assert json.loads((out / "split.json").read_text())["train"] == ["block.ply"]
     box = trimesh.creation.box((1.0, 0.6, 0.4))
     save_mesh(parts / "open.ply", np.asarray(box.vertices), np.asarray(box.faces)[1:])
     res = runner.invoke(app, ["dataset", "cad", str(parts), "-o", str(out), "--vertices", "1000"])
-    assert "[1/2] kept block.ply" in res.output and "FAILED open.ply" in res.output
+    assert "[1/2] kept block.ply" in res.stderr and "FAILED open.ply" in res.stderr  # progress: stderr
     _one_line_error(res, "1 of 2 parts failed")

@@ -124,7 +124,7 @@ def test_train_init_warns_in_one_line_when_its_held_out_shapes_would_train(pipel
             "--batch-size", "2", "--samples-per-shape", "1", "--epochs", "1", "--init", str(tmp_path / "m.safetensors")]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
-    lines = [x for x in res.stderr.splitlines() if x.strip()]
+    lines = [x for x in res.stderr.splitlines() if x.strip() and "epoch " not in x]  # less the progress lines
     assert len(lines) == 1 and lines[0].startswith("warning: --init") and "--val-shapes" in lines[0], res.stderr
     res = runner.invoke(app, [*args[:3], str(tmp_path / "run2"), *args[4:], "--val-shapes", "b0"])
     assert res.exit_code == 0 and "warning" not in res.stderr, res.stderr

@@ -51,7 +51,7 @@ def test_repair_then_denoise_accepts_it(tmp_path, torus_file, tiny_model):
     stats = json.loads(rep.read_text())
     assert (stats["genus_before"], stats["genus_after"], stats["voxel_genus"]) == (1, 0, 1)
     assert stats["faces_out"] == len(F) and 0 < stats["hausdorff_bbox"] < 0.2
-    assert "genus" in res.stderr and "Hausdorff" in res.stderr  # the summary table
+    assert "genus" in res.stdout and "Hausdorff" in res.stdout  # the summary table: a result, on stdout
     # before the repair denoise refuses the torus; after it, it accepts the result
     assert _denoise(torus_file, tmp_path / "no.ply", tiny_model).exit_code == 2
     den = _denoise(out, tmp_path / "den.ply", tiny_model)

@@ -4,10 +4,15 @@ Each case must end with exit code 2 and one stderr line naming the problem (or e
 legitimately fixed: polygons triangulated, unreferenced vertices kept unchanged, inward orientation flipped,
 extreme coordinate scales normalised; `imd repair` also fixes holes, components, handles and non-manifold
 cases), never a traceback, never a warning (warnings are errors here), and never an output file after a failure.
+Hostile surroundings too (issue 21, 13-15): a stop signal in the middle of a write, an output folder that is
+read-only, missing or a file, for every command that writes; and the one rule of stdout, stderr and exit codes.
 """
 
+import json
+import os
 import re
 import shutil
+import signal
 import sys
 from pathlib import Path
 
@@ -19,7 +24,9 @@ from imd_cli.app import app
 from imdnet.checkpoint import save_model
 from imdnet.models import IMDNet
 from sphparam import validate_mesh
-from sphparam.io import load_mesh
+from sphparam.io import load_mesh, save_mesh
+
+from .conftest import blob
 
 sys.path.insert(0, str(Path(__file__).parent / "data"))
 from make_bad import BAD, EXPECTED, REPAIR_EXPECTED, huge_mesh, icosphere_mesh, obj, obj_variants  # noqa: E402
@@ -50,10 +57,10 @@ def _args(command, src, out, model):
 def _check(res, code, pattern, out):
     assert "Traceback" not in (res.output + res.stderr)
     assert res.exit_code == code, (res.exit_code, res.output, res.stderr)
-    if code == 2:
+    if code == 2:  # one error line, the last; above it only a batch command's progress ("[k/n] ...", on stderr)
         lines = res.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("imd: error:"), res.stderr
-        assert re.search(pattern, lines[0].lower()), lines[0]
+        assert lines[-1].startswith("imd: error:") and all(re.match(r"\[\d+/\d+\] ", x) for x in lines[:-1]), res.stderr
+        assert re.search(pattern, lines[-1].lower()), lines[-1]
         assert not out.exists() or (out.is_dir() and not list(out.glob("*.npz")))
     else:
         assert out.exists()
@@ -286,3 +293,335 @@ def test_a_train_run_that_fails_after_starting_leaves_no_empty_folder(tmp_path):
         assert res.exit_code == 2 and "Traceback" not in res.output, (res.output, res.stderr)
         assert len(res.stderr.strip().splitlines()) == 1 and "no such file" in res.stderr.lower(), res.stderr
         assert _files(tmp_path) == ["data", "data/manifest.json"]
+
+
+# ---- issue 21, 13-15: hostile surroundings instead of hostile files, made in code per test: a stop signal in the
+# middle of a write, an output folder that is read-only, missing or a file; and the streams / exit codes ----
+
+#: every command that writes files, with its output under test as "{out}" (file outputs end in an extension)
+WRITERS = {
+    "remesh": ["remesh", "{src}", "-o", "{out}/m.ply", "-r", "2"],
+    "remesh --report": ["remesh", "{src}", "-o", "{tmp}/m.ply", "-r", "2", "--report", "{out}/r.json"],
+    "denoise": ["denoise", "{src}", "-o", "{out}/m.ply", "--model", "{model}"],
+    "denoise --render": ["denoise", "{src}", "-o", "{tmp}/m.ply", "--model", "{model}", "--render", "{out}/r.png"],
+    "denoise --report": ["denoise", "{src}", "-o", "{tmp}/m.ply", "--model", "{model}", "--report", "{out}/r.json"],
+    "repair": ["repair", "{src}", "-o", "{out}/m.ply", "--resolution", "32"],
+    "repair --report": ["repair", "{src}", "-o", "{tmp}/m.ply", "--resolution", "32", "--report", "{out}/r.json"],
+    "noise": ["noise", "{src}", "-o", "{out}/m.ply"],
+    "dataset build": ["dataset", "build", "{src}", "-o", "{out}/data", "-r", "2"],
+    "dataset synth": ["dataset", "synth", "1", "{out}/synth", "--kinds", "lowpoly"],
+    "dataset cad": ["dataset", "cad", "{parts}", "-o", "{out}/cad", "--vertices", "1000"],
+    "train": ["train", "{data}", "-o", "{out}/run", "-r", "2", "--widths", "4,6", "--epochs", "1", "--batch-size", "2",
+              "--samples-per-shape", "1"],
+    "bench": ["bench", "{src}", "--out", "{out}/bench", "--methods", "taubin", "-r", "2", "--noise", "0.2",
+              "--render-meshes", "0"],
+}
+
+
+def _writer(name, out, **paths):
+    """WRITERS[name] with its placeholders filled; returns (args, the output path under test)."""
+    args = [a.format(out=out, **{k: str(v) for k, v in paths.items()}) for a in WRITERS[name]]
+    target = next(Path(a) for a in args if a.startswith(str(out)))
+    return args, target
+
+
+def _sphere(folder, name="sphere.obj", inward=False):
+    V, F = icosphere_mesh(2)
+    obj(folder / name, V, F[:, ::-1] if inward else F)
+    return folder / name
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory):
+    """Three blobs built at r=2 (by the library, not the CLI): what `imd train` reads."""
+    from imdnet.data import build_dataset
+
+    root = tmp_path_factory.mktemp("small_dataset")
+    (root / "src").mkdir()
+    for k in range(3):
+        save_mesh(root / "src" / f"b{k}.ply", *blob(k))
+    build_dataset([root / "src"], root / "data", r=2)
+    return root / "data"
+
+
+#: the progress lines of the batch commands (dataset build / cad, train, bench): stderr, before an error line
+PROGRESS = re.compile(r"\[\d+/\d+\] |  epoch \d+ step \d+/\d+ |epoch \d+: train loss |imd bench: \d+ meshes × "
+                      r"|  \S+: \d+ new cells$")
+
+
+def _one_error_line(res, code, pattern):
+    """Exit ``code``; no traceback, no warning; the last stderr line, and the only ``imd: error:`` one, matches
+    ``pattern``; lines above it may only be progress (:data:`PROGRESS`)."""
+    assert "Traceback" not in res.output + res.stderr and "warning" not in res.stderr.lower(), res.stderr
+    assert res.exit_code == code, (res.exit_code, res.output, res.stderr)
+    lines = [x for x in res.stderr.splitlines() if x.strip()]
+    assert lines and lines[-1].startswith("imd: error:") and re.search(pattern, lines[-1]), res.stderr
+    assert all(PROGRESS.match(x) for x in lines[:-1]), res.stderr
+    return lines[-1]
+
+
+def _stop_at_the_first_write(monkeypatch, sig):
+    """Deliver ``sig`` to this process right after the first fsync of an atomic write: the temporary file is
+    complete and not yet renamed, the worst moment. Refuses (AssertionError) rather than kill the test run if
+    nothing handles the signal."""
+    real, fired = os.fsync, []
+
+    def fsync(fd):
+        real(fd)
+        if not fired:
+            fired.append(sig)
+            handler = signal.getsignal(sig)
+            assert handler not in (signal.SIG_DFL, signal.SIG_IGN, None), f"{sig.name} is not handled"
+            os.kill(os.getpid(), sig)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return fired
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("name, sig", [
+    *[(name, signal.SIGTERM) for name in WRITERS if " --" not in name],
+    ("remesh", signal.SIGHUP), ("dataset build", signal.SIGHUP), ("remesh", signal.SIGINT),
+    ("dataset build", signal.SIGINT),
+])
+def test_a_stop_signal_in_the_middle_of_a_write_leaves_nothing(tmp_path, tiny_model, small_dataset, monkeypatch,
+                                                                name, sig):
+    """Issue 21, 13: SIGTERM and SIGHUP stop a command as Ctrl-C does: no hidden .tmp file, no half-written or
+    replaced output, the input untouched, a new output folder removed, exit 128 + N, one line."""
+    import functools
+
+    import imdnet.shapes
+
+    monkeypatch.setattr(imdnet.shapes, "prepare_cad", functools.partial(imdnet.shapes.prepare_cad, n_val=0))
+    src = _sphere(tmp_path)
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    trimesh_box(parts / "block.ply")
+    out = tmp_path / "outputs"
+    out.mkdir()
+    args, target = _writer(name, out, src=src, tmp=tmp_path, model=tiny_model, data=small_dataset, parts=parts)
+    if target.suffix:
+        target.write_bytes(b"previous result")  # must survive the interrupted run unchanged
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    fired = _stop_at_the_first_write(monkeypatch, sig)
+    res = runner.invoke(app, args)
+    assert fired, "the command wrote nothing"
+    _one_error_line(res, 128 + sig, f"^imd: error: interrupted by {sig.name}$")
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    assert _files(out) == ([target.name] if target.suffix else [])  # nor a new folder
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and signal.getsignal(signal.SIGHUP) is signal.SIG_DFL
+
+
+def trimesh_box(path):
+    import trimesh
+
+    box = trimesh.creation.box((1.0, 0.6, 0.4))
+    save_mesh(path, np.asarray(box.vertices), np.asarray(box.faces))
+    return path
+
+
+@pytest.mark.filterwarnings("error")
+def test_sighup_stays_ignored_under_nohup(tmp_path, monkeypatch):
+    """`nohup imd ...` ignores SIGHUP: the command must not turn it into an interruption."""
+    src = _sphere(tmp_path)
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        real = os.fsync
+        monkeypatch.setattr(os, "fsync", lambda fd: (real(fd), os.kill(os.getpid(), signal.SIGHUP)))
+        res = runner.invoke(app, ["remesh", str(src), "-o", str(tmp_path / "out.ply"), "-r", "2"])
+        assert res.exit_code == 0, (res.output, res.stderr)
+        assert len(load_mesh(tmp_path / "out.ply")[0]) == 162 and signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+
+
+def test_a_stop_signal_reaches_the_workers_which_leave_no_temporary_file(tmp_path, monkeypatch):
+    """`imd dataset build --workers N` and the other parallel commands: SIGTERM to the command also stops its
+    worker processes at once (as Ctrl-C in a terminal reaches the whole group); a worker in the middle of an
+    atomic write removes its temporary file."""
+    import multiprocessing
+    import time
+
+    from imd_cli._common import Terminated, stop_signals
+    from sphparam.io import atomic_write_bytes
+
+    monkeypatch.setattr(os, "fsync", lambda fd: time.sleep(60))  # the worker hangs inside its write
+    with pytest.raises(Terminated) as stopped:
+        with stop_signals():
+            child = multiprocessing.get_context("fork").Process(target=atomic_write_bytes,
+                                                                args=(tmp_path / "shape.npz", b"x" * 1000))
+            child.start()
+            for _ in range(1000):
+                if list(tmp_path.iterdir()):
+                    break
+                time.sleep(0.01)
+            assert [p.name.endswith(".tmp") for p in tmp_path.iterdir()] == [True]
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(10)  # the handler raises before this ends
+    child.join(10)
+    assert stopped.value.signum == signal.SIGTERM and child.exitcode == 128 + signal.SIGTERM
+    assert list(tmp_path.iterdir()) == []
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_sigterm_stops_a_large_remesh_at_once_and_cleanly(tmp_path):
+    """Issue 21, 13, the issue's repro: `imd remesh -r 8` (a 33 MB output) killed by SIGTERM once it is working
+    (after its first note): exit 143 within seconds, one line, no output and no hidden .tmp file."""
+    import subprocess
+    import time
+
+    src = _sphere(tmp_path, "inward.obj", inward=True)  # its note on stderr says the work has begun
+    before = src.read_bytes()
+    proc = subprocess.Popen([sys.executable, "-m", "imd_cli", "remesh", str(src), "-o", str(tmp_path / "out.ply"),
+                             "-r", "8"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    note = proc.stderr.readline()
+    assert note.startswith("note: the mesh was oriented inwards"), note + proc.stderr.read()
+    t = time.perf_counter()
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, stdout, stderr)
+    assert [x for x in stderr.splitlines() if x.strip()] == ["imd: error: interrupted by SIGTERM"], stderr
+    assert stdout == "" and _files(tmp_path) == ["inward.obj"] and src.read_bytes() == before
+    assert time.perf_counter() - t < 30  # not after the whole r=8 remesh and Hausdorff sampling
+
+
+def _unwritable(folder):
+    """Make ``folder`` a folder nothing can be created in: no write permission, and where that does not bind (root),
+    the immutable attribute (Linux ext4 / xfs / btrfs); skip where neither works."""
+    import tempfile
+
+    def writable():
+        try:
+            with tempfile.TemporaryFile(dir=folder):
+                return True
+        except OSError:
+            return False
+
+    folder.mkdir()
+    folder.chmod(0o555)
+    if writable():
+        try:
+            import fcntl
+            import struct
+
+            fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+            try:  # FS_IOC_GETFLAGS / FS_IOC_SETFLAGS, FS_IMMUTABLE_FL
+                flags = struct.unpack("l", fcntl.ioctl(fd, 0x80086601, struct.pack("l", 0)))[0]
+                fcntl.ioctl(fd, 0x40086602, struct.pack("l", flags | 0x10))
+            finally:
+                os.close(fd)
+        except (ImportError, OSError):
+            pass
+    if writable():
+        pytest.skip("cannot make a read-only folder here")
+
+
+def _writable_again(folder):
+    try:
+        import fcntl
+        import struct
+
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            flags = struct.unpack("l", fcntl.ioctl(fd, 0x80086601, struct.pack("l", 0)))[0]
+            fcntl.ioctl(fd, 0x40086602, struct.pack("l", flags & ~0x10))
+        finally:
+            os.close(fd)
+    except (ImportError, OSError):
+        pass
+    folder.chmod(0o755)
+
+
+def _file_output(name):
+    return "." in next(a for a in WRITERS[name] if "{out}" in a).rsplit("/", 1)[1]
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("name, kind", [(name, kind) for name in sorted(WRITERS) for kind in ("read-only", "missing",
+                                                                                              "a file")
+                                        if kind != "missing" or _file_output(name)])  # a missing folder is made
+def test_an_unwritable_output_is_refused_before_any_work(tmp_path, tiny_model, name, kind):
+    """Issue 21, 14: a read-only or missing output folder (or a file where the folder should be) is found before
+    the work: the input is a torus, refused as soon as it is read, so the folder's error proves it came first.
+    One line, exit 2, naming the user's path (never a temporary file); nothing written."""
+    src = tmp_path / "torus.obj"
+    shutil.copy(BAD / "torus.obj", src)
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    shutil.copy(BAD / "torus.obj", parts / "torus.obj")
+    data = tmp_path / "data"  # what a dataset looks like before train reads it
+    data.mkdir()
+    (data / "manifest.json").write_text('{"shapes": ["a", "b"]}')
+    out = tmp_path / "place"
+    args, target = _writer(name, out, src=src, tmp=tmp_path, model=tiny_model, data=data, parts=parts)
+    if kind == "a file":
+        out.write_bytes(b"not a folder")
+    if kind == "read-only":
+        _unwritable(out)
+    before = _files(tmp_path)
+    try:
+        res = runner.invoke(app, args)
+    finally:
+        if kind == "read-only":
+            _writable_again(out)
+    fragment = {"read-only": r"cannot write in the folder \S+ \((permission denied|operation not permitted|read-only)",
+                "missing": r"the folder \S+ does not exist", "a file": r"\S+ is a file, not a folder"}[kind]
+    line = _one_error_line(res, 2, fragment)
+    assert f" {target}: " in line and ".tmp" not in line.replace(str(tmp_path), ""), line  # the user's path
+    assert "genus" not in line and _files(tmp_path) == before
+
+
+@pytest.mark.filterwarnings("error")
+def test_repair_prints_its_table_on_stdout(tmp_path):
+    """Issue 21, 15: results on stdout (the table), diagnostics on stderr (the notes)."""
+    src = tmp_path / "torus.obj"
+    shutil.copy(BAD / "torus.obj", src)
+    res = runner.invoke(app, ["repair", str(src), "-o", str(tmp_path / "fixed.ply"), "--resolution", "32"])
+    assert res.exit_code == 0, (res.output, res.stderr)
+    assert "imd repair: torus.obj → fixed.ply" in res.stdout and "Hausdorff / bbox diagonal" in res.stdout
+    notes = [x for x in res.stderr.splitlines() if x.strip()]
+    assert notes and all(x.startswith("note: ") for x in notes) and "genus" in res.stderr, res.stderr
+    assert "Hausdorff / bbox" not in res.stderr and "note:" not in res.stdout
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("name", ["remesh", "denoise", "repair", "noise", "dataset build", "dataset synth", "train",
+                                  "bench"])
+def test_results_on_stdout_diagnostics_on_stderr(tmp_path, tiny_model, small_dataset, name):
+    """Issue 21, 15, the one rule of every command: stdout holds the results (a table or a summary naming what was
+    written), stderr only diagnostics (notes, warnings, progress)."""
+    src = _sphere(tmp_path, "inward.obj", inward=True)  # a note on stderr for the commands that read meshes
+    args, target = _writer(name, tmp_path / "o", src=src, tmp=tmp_path, model=tiny_model, data=small_dataset)
+    (tmp_path / "o").mkdir()
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, (res.output, res.stderr)
+    assert target.exists() and str(target.name) in res.stdout.replace("\n", ""), res.stdout
+    for table_mark in ("┏", "│", "|---", "built,", "done:"):
+        assert table_mark not in res.stderr, res.stderr
+    for diagnostic in ("note:", "warning", "[1/", " step ", "new cells"):
+        assert diagnostic not in res.stdout, res.stdout
+
+
+@pytest.mark.filterwarnings("error")
+def test_a_partial_failure_is_exit_2_for_every_batch_command(tmp_path):
+    """Issue 21, 15: some inputs failed, the others were done and kept: `imd dataset build` and `imd bench` both exit
+    2 with one error line last on stderr (how many failed, the first reason); the results of the rest on stdout."""
+    src = tmp_path / "src"
+    src.mkdir()
+    save_mesh(src / "good.ply", *blob(0))
+    shutil.copy(BAD / "torus.obj", src / "torus.obj")
+    build = runner.invoke(app, ["dataset", "build", str(src), "-o", str(tmp_path / "data"), "-r", "2"])
+    line = _one_error_line(build, 2, r"^imd: error: 1 of 2 shapes failed \(listed in .*manifest.json\); first: "
+                                     r"torus.obj: \[genus\]")
+    assert "good" in build.stdout and "1 built, 0 kept, 1 failed" in build.stdout and "[genus]" in build.stdout
+    assert json.loads((tmp_path / "data" / "manifest.json").read_text())["shapes"] == ["good"], line
+    bench = runner.invoke(app, ["bench", str(src), "--out", str(tmp_path / "bench"), "--methods", "taubin", "-r", "2",
+                                "--noise", "0.2", "--render-meshes", "0"])
+    assert bench.exit_code == 2 and "Traceback" not in bench.output, (bench.output, bench.stderr)
+    lines = [x for x in bench.stderr.splitlines() if x.strip()]
+    assert re.match(r"imd: error: 1 of 2 meshes failed \(listed in .*bench.json\); first: torus: MeshTopologyError: "
+                    r"\[genus\]", lines[-1]) and sum(x.startswith("imd: error:") for x in lines) == 1, bench.stderr
+    assert "| taubin |" in bench.stdout
+    assert json.loads((tmp_path / "bench" / "bench.json").read_text())["failed"][0]["mesh"] == "torus"
+    assert not [p for p in tmp_path.rglob("*.tmp")]

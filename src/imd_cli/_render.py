@@ -90,7 +90,10 @@ def render_grid(path, rows, size: int = 300) -> str:
     if not rows or not all(rows):
         raise ValueError("render_grid needs at least one non-empty row of panels")
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    except OSError as e:  # name the user's file, not the temporary one
+        raise OSError(e.errno, e.strerror, str(path)) from None
     os.close(fd)
     try:
         try:

@@ -7,9 +7,16 @@ from __future__ import annotations
 
 import typer
 
+#: the streams and exit codes of every command (also in the README's "Command line"; see _common.py)
+CONVENTIONS = ("Results (tables, summaries, paths written) go to stdout, diagnostics (progress, notes, warnings, "
+               "errors) to stderr; exit 0 when everything was done, 2 for a bad input or option and for a partial "
+               "failure (some inputs failed, the others done and kept), 128+N when stopped by signal N (130 Ctrl-C, "
+               "143 SIGTERM, 129 SIGHUP; no temporary or half-written file left), 1 for a bug.")
+
 app = typer.Typer(
     name="imd",
     help="Icosahedral mesh denoising (IMD-Net) toolkit.",
+    epilog=CONVENTIONS,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

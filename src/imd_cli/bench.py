@@ -18,7 +18,15 @@ from pathlib import Path
 
 import typer
 
-from ._common import UserError, user_errors, write_json_atomic
+from ._common import (
+    UserError,
+    check_output_folder,
+    fail,
+    removing_new_folder,
+    user_errors,
+    worker_signals,
+    write_json_atomic,
+)
 
 _FIELDS = ("mesh", "vertices", "b", "seed", "method", "E_theta", "E_D", "E_theta_ico", "E_D_ico", "seconds")
 
@@ -209,7 +217,8 @@ def bench_command(
     """Score IMD-Net and the classical baselines on noisy copies of DATA (results.csv, results.md, plots).
 
     imdnet is `imd denoise`'s default (the guided transfer); imdnet-normals and imdnet-displacement score the
-    other transfers on the same noisy copies and parametrization.
+    other transfers on the same noisy copies and parametrization. A mesh that fails is reported and skipped
+    (exit 2 once the others are scored).
     """
     from rich.console import Console
 
@@ -225,8 +234,7 @@ def bench_command(
             raise UserError(f"no mesh files (OBJ, PLY, STL, OFF) in {', '.join(str(d) for d in data)}")
         if workers < 1:
             raise UserError(f"--workers must be >= 1, got {workers}")
-        if out.exists() and not out.is_dir():
-            raise UserError(f"--out {out} exists and is not a folder")
+        check_output_folder(out, "--out")
         if any(out.resolve() == p.resolve().parent for p in paths):
             raise UserError(f"--out {out} is an input folder: choose a separate output folder")
         if ablation is not None:
@@ -236,9 +244,10 @@ def bench_command(
                 raise UserError(f"--ablation must be one of {', '.join(ABLATIONS)}, got {ablation!r}")
             if steps < 1 or params < 1:
                 raise UserError(f"--steps and --params must be >= 1, got {steps} and {params}")
-            out.mkdir(parents=True, exist_ok=True)
-            run_ablation(ablation, paths, out, console, levels=levels, steps=steps, r=ablation_r, seed=seed,
-                         max_vertices=max_vertices, params=params, remesh_r=r)
+            with removing_new_folder(out):
+                out.mkdir(parents=True, exist_ok=True)
+                run_ablation(ablation, paths, out, console, levels=levels, steps=steps, r=ablation_r, seed=seed,
+                             max_vertices=max_vertices, params=params, remesh_r=r)
             return
         noise_levels = _parse_levels(noise)
         chosen = [m.strip() for m in methods.split(",") if m.strip()]
@@ -284,47 +293,58 @@ def bench_command(
             raise UserError(f"--render-noise {render_b:g} is not one of --noise {noise}")
         from imdnet.denoise import DEFAULT_MODEL
 
-        uses_model = any(m in IMDNET_METHODS for m in chosen)
-        _check_settings(out, (model or DEFAULT_MODEL) if uses_model or r is None else None, r, seed, paths)
-        (out / "meshes").mkdir(exist_ok=True)
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        jobs = [{"mesh": p.stem, "path": str(p), "levels": noise_levels, "methods": chosen, "seed": seed,
-                 "model": str(model) if model else None, "r": r, "out": str(out), "threads": threads,
-                 "keep": k < render_meshes, "render_b": render_b} for k, p in enumerate(paths)]
-        errors = []
-        for res in pre_errors:
-            _report(console, res, errors)
-        console.print(f"imd bench: {len(jobs)} meshes × {len(noise_levels)} noise levels × "
-                      f"{len(chosen)} methods (+ noisy), {workers} worker(s) → {out}")
-        if workers == 1:
-            results = (_mesh_job(j) for j in jobs)
-            for res in results:
+        with removing_new_folder(out):  # a run stopped before writing a result leaves no folder
+            uses_model = any(m in IMDNET_METHODS for m in chosen)
+            _check_settings(out, (model or DEFAULT_MODEL) if uses_model or r is None else None, r, seed, paths)
+            (out / "meshes").mkdir(exist_ok=True)
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            jobs = [{"mesh": p.stem, "path": str(p), "levels": noise_levels, "methods": chosen, "seed": seed,
+                     "model": str(model) if model else None, "r": r, "out": str(out), "threads": threads,
+                     "keep": k < render_meshes, "render_b": render_b} for k, p in enumerate(paths)]
+            errors = []
+            for res in pre_errors:
                 _report(console, res, errors)
-        else:
-            import multiprocessing
-
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = {pool.submit(_mesh_job, j): j["mesh"] for j in jobs}
-                for fut in as_completed(futures):
-                    try:
-                        res = fut.result()
-                    except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
-                        res = {"mesh": futures[fut], "done": 0, "error": f"worker crashed: {type(e).__name__}: {e}"}
+            console.print(f"imd bench: {len(jobs)} meshes × {len(noise_levels)} noise levels × "
+                          f"{len(chosen)} methods (+ noisy), {workers} worker(s) → {out}")
+            if workers == 1:
+                results = (_mesh_job(j) for j in jobs)
+                for res in results:
                     _report(console, res, errors)
-        rows = _read_cells(out, set(names), noise_levels, ["noisy"] + chosen)
-        if not rows:
-            raise UserError(f"no mesh could be benchmarked ({len(errors)} failed; see the lines above)")
-        command = "imd bench " + " ".join(str(d) for d in data) + f" --noise {noise} --methods {methods} " \
-            f"--seed {seed}" + (f" --split {split}" if split != "all" else "") + \
-            (f" --model {model}" if model is not None else "") + (f" -r {r}" if r is not None else "") + \
-            (f" --max-vertices {max_vertices}" if max_vertices else "")
-        text = _write_tables(out, rows, command)
-        if render_meshes:
-            _render_grid(out, names[:render_meshes], render_b, chosen)
-        write_json_atomic(out / "bench.json", {"command": command, "meshes": names, "failed": errors})
-        typer.echo(text)
-        if errors:
-            raise typer.Exit(1)
+            else:
+                import multiprocessing
+
+                with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=worker_signals) as pool:
+                    futures = {pool.submit(_mesh_job, j): j["mesh"] for j in jobs}
+                    try:
+                        for fut in as_completed(futures):
+                            try:
+                                res = fut.result()
+                            except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
+                                res = {"mesh": futures[fut], "done": 0,
+                                       "error": f"worker crashed: {type(e).__name__}: {e}"}
+                            _report(console, res, errors)
+                    except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
+                        pool.shutdown(wait=False, cancel_futures=True)
+                        for child in multiprocessing.active_children():
+                            child.terminate()  # worker_signals: ends at once, leaving no temporary file
+                        raise
+            rows = _read_cells(out, set(names), noise_levels, ["noisy"] + chosen)
+            if not rows:
+                raise UserError(f"no mesh could be benchmarked ({len(errors)} failed; see the lines above)")
+            command = "imd bench " + " ".join(str(d) for d in data) + f" --noise {noise} --methods {methods} " \
+                f"--seed {seed}" + (f" --split {split}" if split != "all" else "") + \
+                (f" --model {model}" if model is not None else "") + (f" -r {r}" if r is not None else "") + \
+                (f" --max-vertices {max_vertices}" if max_vertices else "")
+            text = _write_tables(out, rows, command)
+            if render_meshes:
+                _render_grid(out, names[:render_meshes], render_b, chosen)
+            write_json_atomic(out / "bench.json", {"command": command, "meshes": names, "failed": errors})
+            typer.echo(text)
+        if errors:  # a partial failure: exit 2, as `imd dataset build`
+            first = errors[0]
+            fail(f"{len(errors)} of {len(jobs) + len(pre_errors)} meshes failed (listed in {out / 'bench.json'}); "
+                 f"first: {first['mesh']}: {first['error']}")
 
 
 def _check_settings(out: Path, model: Path | None, r: int | None, seed: int, paths) -> None:
@@ -355,6 +375,7 @@ def _check_settings(out: Path, model: Path | None, r: int | None, seed: int, pat
 def _report(console, res: dict, errors: list) -> None:
     if res["error"]:
         errors.append(res)
-        console.print(f"[red]imd bench: {res['mesh']}: {res['error']}[/red]")
+        console.print(f"imd bench: {res['mesh']}: {res['error']}", style="red", markup=False, highlight=False,
+                      soft_wrap=True)
     else:
         console.print(f"  {res['mesh']}: {res['done']} new cells")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import fail, user_errors
+from ._common import check_output_folder, fail, removing_new_folder, user_errors
 
 dataset_app = typer.Typer(help="Build training datasets.", no_args_is_help=True)
 
@@ -23,9 +23,10 @@ def build_command(
     """Validate, normalise and parametrize every shape once; store S and the remesh operator per shape.
 
     Resumable: shapes already in OUT are skipped, every file is written atomically. Failures are logged with
-    their reason and skipped.
+    their reason and skipped (exit 2 once the others are built).
     """
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     console = Console()
@@ -36,24 +37,26 @@ def build_command(
             raise ValueError(f"-r must be in 1..8, got {r}")
         if workers < 1:
             raise ValueError(f"--workers must be >= 1, got {workers}")
-        if out.exists() and not out.is_dir():
-            raise ValueError(f"--out {out} exists and is not a folder")
+        check_output_folder(out, "--out")
         n = len(find_meshes(sources))
         if n == 0:
             raise ValueError("no mesh files (.obj, .ply, .stl, .off) in the sources")
+        progress_console = Console(stderr=True)
 
         def progress(done, total, row):
             mark = {"built": "built", "skipped": "kept", "failed": "FAILED"}[row["status"]]
             extra = f": {row['reason']}" if row["status"] == "failed" else ""
-            console.print(f"[{done}/{total}] {mark} {row['name']}{extra}", highlight=False)
+            progress_console.print(f"[{done}/{total}] {mark} {row['name']}{extra}", highlight=False,
+                                   markup=False, soft_wrap=True)
 
-        rows = build_dataset(sources, out, r=r, workers=workers, seed=seed, progress=progress)
+        with removing_new_folder(out):
+            rows = build_dataset(sources, out, r=r, workers=workers, seed=seed, progress=progress)
     table = Table(title=f"imd dataset build → {out}")
     for c in ("shape", "status", "vertices", "multi cells", "seconds / reason"):
         table.add_column(c)
     for row in rows:
         if row["status"] == "failed":
-            table.add_row(row["name"], "failed", "", "", row["reason"])
+            table.add_row(row["name"], "failed", "", "", escape(row["reason"]))  # "[genus] ..." is no markup
         else:
             table.add_row(row["name"], row["status"], str(row.get("vertices", "")), str(row.get("cells_multi", "")),
                           f"{row['seconds']:.1f}" if "seconds" in row else "")
@@ -62,8 +65,8 @@ def build_command(
     console.print(f"{counts['built']} built, {counts['skipped']} kept, {counts['failed']} failed")
     if counts["failed"]:
         first = next(x for x in rows if x["status"] == "failed")
-        fail(f"{counts['failed']} of {len(rows)} shapes failed (listed in {out / 'manifest.json'}); first: "
-             f"{first['reason']}")
+        where = f"listed in {out / 'manifest.json'}" if (out / "manifest.json").is_file() else "no dataset written"
+        fail(f"{counts['failed']} of {len(rows)} shapes failed ({where}); first: {first['reason']}")
 
 
 @dataset_app.command("synth")
@@ -84,6 +87,7 @@ def synth_command(
 
         if n < 1:
             raise ValueError(f"N must be >= 1, got {n}")
+        check_output_folder(out, "OUT")
         chosen = tuple(k for k in kinds.split(",") if k)
         n_vertices = None
         if vertices is not None:
@@ -91,7 +95,8 @@ def synth_command(
                 n_vertices = int(vertices.strip())
             except ValueError:
                 raise ValueError(f"--vertices must be an integer, got {vertices!r}") from None
-        paths = synth_dataset(n, out, seed=seed, kinds=chosen, n_vertices=n_vertices)
+        with removing_new_folder(out):
+            paths = synth_dataset(n, out, seed=seed, kinds=chosen, n_vertices=n_vertices)
     typer.echo(f"{len(paths)} shapes in {out}")
 
 
@@ -108,7 +113,7 @@ def cad_command(
     train/validation split with each part's provenance to OUT/split.json.
 
     Resumable: outputs already in OUT are kept, every file is written atomically. Failures are recorded with
-    their reason and skipped.
+    their reason and skipped (exit 2 once the others are remeshed).
     """
     from rich.console import Console
 
@@ -128,16 +133,19 @@ def cad_command(
             raise ValueError(f"--vertices must be distinct, got {vertices!r}")
         if workers < 1:
             raise ValueError(f"--workers must be >= 1, got {workers}")
+        check_output_folder(out, "--out")
+        progress_console = Console(stderr=True)
 
         def progress(done, total, row):
             mark = {"remeshed": "remeshed", "skipped": "kept", "failed": "FAILED"}[row["status"]]
             made = ", ".join(f"{nv} vertices, min angle {a:.1f}°"
                              for nv, a in zip(row["vertices_out"], row["min_angle"]) if nv is not None)
             extra = f": {row['reason']}" if row["status"] == "failed" else ""
-            console.print(f"[{done}/{total}] {mark} {row['name']}{f' ({made})' if made else ''}{extra}",
-                          highlight=False)
+            progress_console.print(f"[{done}/{total}] {mark} {row['name']}{f' ({made})' if made else ''}{extra}",
+                                   highlight=False, markup=False, soft_wrap=True)
 
-        parts = prepare_cad(src, out, n_vertices=counts, workers=workers, progress=progress)
+        with removing_new_folder(out):
+            parts = prepare_cad(src, out, n_vertices=counts, workers=workers, progress=progress)
     split = out / "split.json"
     n = {s: sum(1 for p in parts if p["status"] == s) for s in ("remeshed", "skipped", "failed")}
     angles = [a for p in parts for a in p["min_angle"] if a is not None]

@@ -72,4 +72,4 @@ def repair_command(
     for k, v in stages.times.items():
         table.add_row(f"time: {k}", "", f"{v:.2f} s")
     table.add_row("time: total", "", f"{stages.total:.2f} s")
-    console.print(table)
+    Console().print(table)  # the result: stdout (the notes above are diagnostics: stderr)

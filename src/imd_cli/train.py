@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import shutil
 import warnings
 from pathlib import Path
 
 import typer
 
-from ._common import UserError, check_device, user_errors
+from ._common import UserError, check_device, check_output_folder, removing_new_folder, user_errors
 
 
 def _levels(text: str) -> tuple[float, ...]:
@@ -33,13 +32,6 @@ def _check_numbers(**options) -> None:
             raise UserError(f"{flag} must be a finite number, got {value}")
         if value < bound or (strict and value <= bound):
             raise UserError(f"{flag} must be {'>' if strict else '>='} {low}, got {value}")
-
-
-def _remove_if_empty(folder: Path) -> None:
-    """Remove a folder this command made (the run folder or a new parent) if the run failed before writing
-    anything but temporary files."""
-    if folder.is_dir() and not any(f.is_file() and not f.name.endswith(".tmp") for f in folder.rglob("*")):
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 def train_command(
@@ -80,7 +72,7 @@ def train_command(
 
     from rich.console import Console
 
-    console = Console()
+    console = Console(stderr=True)  # progress; the result line goes to stdout
     with user_errors():
         from imdnet.models import ARCHS
         from imdnet.training import TrainConfig, train
@@ -104,6 +96,7 @@ def train_command(
             raise ValueError(f"--param-source must be clean or noisy, got {param_source!r}")
         if out.exists() and not out.is_dir():
             raise UserError(f"-o {out} is a file, expected a run folder (a new one, or a run's to --resume)")
+        check_output_folder(out, "-o")
         if init is not None and not init.is_file():
             raise UserError(f"--init {init}: no such model file")
         if (out / "last" / "state.json").exists() and not resume:
@@ -128,25 +121,20 @@ def train_command(
                 if v:
                     msg += f", val loss {v['loss']:.4g}, E_θ {v['E_theta']:.2f}° (noisy {v['E_theta_noisy']:.2f}°), " \
                            f"E_D {v['E_D']:.3g}"
-                console.print(msg, highlight=False)
+                console.print(msg, highlight=False, soft_wrap=True)
             elif ev["step"] % 10 == 0 or ev["step"] == ev["steps"]:
                 console.print(f"  epoch {ev['epoch']} step {ev['step']}/{ev['steps']} loss {ev['loss']:.4g} "
-                              f"({ev['samples_per_s']:.2f} samples/s)", highlight=False)
+                              f"({ev['samples_per_s']:.2f} samples/s)", highlight=False, soft_wrap=True)
 
-        made = next((q for q in reversed([out, *out.parents]) if not q.exists()), None)  # the top folder train makes
-        try:
-            with warnings.catch_warnings():  # a library warning becomes one line on stderr, no source excerpt
-                warnings.showwarning = lambda message, *_a, **_k: typer.echo(f"warning: {message}", err=True)
-                state = train(cfg, resume=resume, progress=progress)
-        except BaseException:
-            if made is not None:
-                _remove_if_empty(made)
-            raise
+        with removing_new_folder(out), warnings.catch_warnings():  # a failed run leaves no empty run folder
+            # a library warning becomes one line on stderr, no source excerpt
+            warnings.showwarning = lambda message, *_a, **_k: typer.echo(f"warning: {message}", err=True)
+            state = train(cfg, resume=resume, progress=progress)
     best = out / "best.safetensors"
     model_line = f"model: {best}" if best.is_file() else \
         f"no best.safetensors (no validation loss was computed or finite); the last checkpoint is {out / 'last'}"
-    console.print(f"done: {state['epoch'] + 1} epochs, best val loss {state['best_val']:.4g}, "
-                  f"{state['seconds']:.0f} s of training; {model_line}")
+    Console().print(f"done: {state['epoch'] + 1} epochs, best val loss {state['best_val']:.4g}, "
+                    f"{state['seconds']:.0f} s of training; {model_line}")
 
 
 def eval_command(

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 import icosphere
-from sphparam.io import MESH_SUFFIXES, MeshIOError, atomic_write_bytes, load_mesh, save_mesh
+from sphparam.io import (
+    MESH_SUFFIXES,
+    MeshIOError,
+    atomic_write_bytes,
+    load_mesh,
+    remove_temporary_files,
+    save_mesh,
+)
 
 
 @pytest.mark.parametrize("suffix", MESH_SUFFIXES)
@@ -86,6 +93,35 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
         atomic_write_bytes(p, b"new content")
     assert p.read_bytes() == b"old"
     assert sorted(q.name for q in tmp_path.iterdir()) == ["out.bin"]
+
+
+def test_atomic_write_errors_name_the_target_not_the_temporary_file(tmp_path, monkeypatch):
+    p = tmp_path / "out.bin"
+
+    def full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(OSError, match="No space left on device") as e:
+        atomic_write_bytes(p, b"new content")
+    assert e.value.filename == str(p) and ".tmp" not in str(e.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_remove_temporary_files_removes_the_writes_in_progress(tmp_path, monkeypatch):
+    """What a signal handler that ends a process at once calls: the hidden file of the write it interrupts goes."""
+    seen = []
+
+    def interrupted(fd):
+        seen.append(sorted(q.name for q in tmp_path.iterdir()))
+        assert remove_temporary_files() == 1
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_bytes(tmp_path / "out.bin", b"new content")
+    assert len(seen[0]) == 1 and seen[0][0].startswith(".out.bin.") and seen[0][0].endswith(".tmp")
+    assert list(tmp_path.iterdir()) == [] and remove_temporary_files() == 0
 
 
 def test_save_refuses_unknown_extension(tmp_path):

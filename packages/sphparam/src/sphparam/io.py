@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshIOError", "load_mesh", "save_mesh", "atomic_write_bytes", "MESH_SUFFIXES", "MAX_FACES",
-           "MAX_COORDINATE", "MIN_EXTENT"]
+__all__ = ["MeshIOError", "load_mesh", "save_mesh", "atomic_write_bytes", "remove_temporary_files", "MESH_SUFFIXES",
+           "MAX_FACES", "MAX_COORDINATE", "MIN_EXTENT"]
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 #: Largest input accepted (faces). Parametrizing more is possible but memory- and time-hungry on a laptop;
@@ -20,6 +20,8 @@ MAX_FACES = 1_500_000
 MAX_COORDINATE = 1e50
 #: Smallest extent accepted (the longest side of the bounding box): below it squared lengths underflow.
 MIN_EXTENT = 1e-50
+#: (process id, temporary file) of the atomic writes in progress, for :func:`remove_temporary_files`
+_IN_PROGRESS: set[tuple[int, str]] = set()
 
 
 class MeshIOError(ValueError):
@@ -287,26 +289,83 @@ def _check_ply_size(p: Path) -> None:
 def atomic_write_bytes(path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename.
 
-    A crash leaves either the old file or the new one, never a half-written file.
+    A crash leaves either the old file or the new one, never a half-written file. The temporary file
+    (``.NAME.XXXXXXXX.tmp`` next to ``path``) is removed on any exception, KeyboardInterrupt included; a process
+    that a signal handler ends at once removes its own with :func:`remove_temporary_files` (only SIGKILL or a
+    power loss can leave one behind).
+
+    Raises
+    ------
+    MeshIOError
+        ``path`` is a folder, or its folder does not exist.
+    OSError
+        The file cannot be written (permission, read-only or full file system): the message names ``path``,
+        not the temporary file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> atomic_write_bytes(folder / "a.txt", b"hello")
+    >>> [q.name for q in folder.iterdir()], (folder / "a.txt").read_bytes()
+    (['a.txt'], b'hello')
     """
     p = Path(path)
     if p.is_dir():
         raise MeshIOError(f"{p}: is a directory")
     if not p.parent.exists():
         raise MeshIOError(f"{p.parent}: output folder does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    entry = None
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
+        while True:
+            # registered before it exists, so that a signal handler ending the process at once finds it
+            entry = (os.getpid(), str(p.parent / f".{p.name}.{secrets.token_hex(4)}.tmp"))
+            _IN_PROGRESS.add(entry)
+            try:  # O_EXCL: never another file's name; mode 0o666 less the umask, as for any new file
+                fd = os.open(entry[1], os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+                break
+            except FileExistsError:  # someone else's file: never removed
+                _IN_PROGRESS.discard(entry)
+                entry = None
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        os.replace(entry[1], p)
+    except BaseException as e:
+        if entry is not None:
+            Path(entry[1]).unlink(missing_ok=True)
+        if isinstance(e, OSError) and e.errno is not None and e.filename in (None, entry and entry[1]):
+            raise OSError(e.errno, e.strerror, str(p)) from None  # name the user's file, not the temporary one
         raise
+    finally:
+        _IN_PROGRESS.discard(entry)
+
+
+def remove_temporary_files() -> int:
+    """Delete the temporary files of this process's :func:`atomic_write_bytes` calls still in progress.
+
+    For a signal handler that ends the process at once (``os._exit``): an exception already removes them.
+
+    Returns
+    -------
+    n : int
+        Files removed.
+
+    Examples
+    --------
+    >>> remove_temporary_files()  # no write in progress
+    0
+    """
+    pid, n = os.getpid(), 0
+    for owner, tmp in list(_IN_PROGRESS):
+        if owner == pid:
+            try:
+                os.unlink(tmp)
+                n += 1
+            except OSError:
+                pass
+    return n
 
 
 def save_mesh(path, V, F, vertex_colors=None) -> None:
