@@ -4,6 +4,8 @@ Each case must end with exit code 2 and one stderr line naming the problem (or e
 legitimately fixed: polygons triangulated, unreferenced vertices kept unchanged, inward orientation flipped,
 extreme coordinate scales normalised; `imd repair` also fixes holes, components, handles and non-manifold
 cases), never a traceback, never a warning (warnings are errors here), and never an output file after a failure.
+Shapes the pipeline cannot do well (issue 21, 3-4: a sphere scaled 1000:1:1, a thin plate) give either a result
+within its checks or a refusal, never a broken mesh with exit 0.
 Hostile surroundings too (issue 21, 13-15): a stop signal in the middle of a write, an output folder that is
 read-only, missing or a file, for every command that writes; and the one rule of stdout, stderr and exit codes.
 """
@@ -29,7 +31,17 @@ from sphparam.io import load_mesh, save_mesh
 from .conftest import blob
 
 sys.path.insert(0, str(Path(__file__).parent / "data"))
-from make_bad import BAD, EXPECTED, REPAIR_EXPECTED, huge_mesh, icosphere_mesh, obj, obj_variants  # noqa: E402
+from make_bad import (  # noqa: E402
+    BAD,
+    DENOISE_EXPECTED,
+    EXPECTED,
+    REPAIR_EXPECTED,
+    huge_mesh,
+    icosphere_mesh,
+    obj,
+    obj_variants,
+    stl_binary,
+)
 
 runner = CliRunner()
 COMMANDS = ["remesh", "denoise", "noise", "dataset build", "repair"]
@@ -70,14 +82,14 @@ def _check(res, code, pattern, out):
 
 def test_the_corpus_is_complete():
     assert len(EXPECTED) >= 20
-    assert {p.name for p in BAD.iterdir()} == set(EXPECTED) == set(REPAIR_EXPECTED)
+    assert {p.name for p in BAD.iterdir()} == set(EXPECTED) == set(REPAIR_EXPECTED) == set(DENOISE_EXPECTED)
 
 
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("command", COMMANDS)
 @pytest.mark.parametrize("case", sorted(EXPECTED))
 def test_hostile_case(tmp_path, tiny_model, command, case):
-    code, pattern = (REPAIR_EXPECTED if command == "repair" else EXPECTED)[case]
+    code, pattern = {"repair": REPAIR_EXPECTED, "denoise": DENOISE_EXPECTED}.get(command, EXPECTED)[case]
     src = tmp_path / case
     shutil.copy(BAD / case, src)
     before = src.read_bytes()
@@ -87,6 +99,9 @@ def test_hostile_case(tmp_path, tiny_model, command, case):
     assert src.read_bytes() == before  # the input is never touched
     if command == "repair" and code == 0:  # what `imd denoise` checks first: closed, manifold, genus 0
         validate_mesh(*load_mesh(out))
+    if command == "denoise" and code == 0:  # issue 21, 3: no face turned over (these inputs have no noise)
+        V, F = load_mesh(src)
+        assert _turned_over(V, load_mesh(out)[0], F) <= len(F) // 1000
 
 
 @pytest.mark.parametrize("command", COMMANDS)
@@ -151,18 +166,30 @@ def test_obj_details_read_exactly_as_the_plain_file(tmp_path):
     assert len(V1) == 8 and len(F1) == 12 and sorted(map(tuple, np.sort(F1[:2], 1))) == [(0, 1, 3), (0, 2, 3)]
 
 
+def _turned_over(V, V_out, F):
+    """Faces whose normal turned by more than 90° from the input's (the plain count: for inputs without noise)."""
+    def cross(X):
+        return np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+
+    return int((np.einsum("ij,ij->i", cross(V), cross(V_out)) <= 0).sum())
+
+
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("case, suffix", [
     ("bom_crlf.obj", ".obj"), ("tabs_comments_vn_vt.obj", ".obj"), ("relative_index.obj", ".obj"),
     ("unreferenced.obj", ".obj"), ("unreferenced_first.obj", ".obj"), ("unreferenced_first.obj", ".ply"),
-    ("scale_1e30.ply", ".ply"), ("scale_1e-30.ply", ".obj"), ("cad_skinny.stl", ".stl"), ("cad_skinny.stl", ".ply"),
+    ("scale_1e30.ply", ".ply"), ("scale_1e-30.ply", ".obj"), ("sphere_soup.stl", ".stl"), ("sphere_soup.stl", ".ply"),
 ])
 def test_denoise_keeps_the_users_vertices_and_faces(tmp_path, tiny_model, case, suffix):
     """Issue 21, 2: the output has exactly the input's vertex count, order and faces; unreferenced vertices come
     back bit for bit. STL stores no shared vertices: its triangle soup (3 vertices per face) is kept as such, and
-    the copies of one corner move together."""
+    the copies of one corner move together (the sphere as STL: the corpus' skinny cylinder is refused, issue 21,
+    3, with the untrained model used here)."""
     src = tmp_path / case
-    shutil.copy(BAD / case, src)
+    if case == "sphere_soup.stl":
+        src.write_bytes(stl_binary(*icosphere_mesh(2)))
+    else:
+        shutil.copy(BAD / case, src)
     before = src.read_bytes()
     out = tmp_path / f"out{suffix}"
     res = runner.invoke(app, ["denoise", str(src), "-o", str(out), "--model", str(tiny_model)])
@@ -625,3 +652,96 @@ def test_a_partial_failure_is_exit_2_for_every_batch_command(tmp_path):
     assert "| taubin |" in bench.stdout
     assert json.loads((tmp_path / "bench" / "bench.json").read_text())["failed"][0]["mesh"] == "torus"
     assert not [p for p in tmp_path.rglob("*.tmp")]
+
+
+# ---- issue 21, 3-4: shapes the pipeline cannot do well (the corpus' anisotropic spheres and thin plate) ----
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("case, transfer, flipped", [
+    ("anisotropic.obj", "normals", 37), ("anisotropic.obj", "displacement", 80),
+    ("thin_plate.obj", "normals", 20), ("thin_plate.obj", "displacement", 66),
+])
+def test_denoise_refuses_a_result_it_cannot_trust(tmp_path, tiny_model, case, transfer, flipped):
+    """Issue 21, 3: the sphere scaled 1000:1:1 and the 1 x 1 x 0.01 plate through the transfers that break them
+    (faces turned over, thin sides moved by a large part of their width): exit 2, one line with the counts, the
+    bound and the cause, nothing written (neither the mesh nor --report nor --render)."""
+    src = tmp_path / case
+    shutil.copy(BAD / case, src)
+    res = runner.invoke(app, ["denoise", str(src), "-o", str(tmp_path / "out.ply"), "--model", str(tiny_model),
+                              "--transfer", transfer, "--report", str(tmp_path / "r.json"),
+                              "--render", str(tmp_path / "r.png")])
+    line = _one_error_line(res, 2, rf"^imd: error: the denoised mesh is not trustworthy, nothing was written: "
+                                   rf"{flipped} of \d+ faces turned over \(at most \d+ allowed.*; a vertex moved "
+                                   rf"\S+, beyond the bound \S+ \(the larger of 10 × the estimated noise")
+    assert line.endswith("the default --transfer guided may do better")
+    assert ("1003:1 anisotropic" in line) == (case == "anisotropic.obj") and _files(tmp_path) == [case]
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("case", ["anisotropic.obj", "anisotropic_100.obj", "thin_plate.obj"])
+def test_denoise_exits_0_only_within_its_bounds(tmp_path, tiny_model, case):
+    """Issue 21, 3: where `imd denoise` writes a result (the default guided transfer), the report says it passed
+    its check, and the files agree: no face turned over, no vertex moved beyond the reported bound."""
+    src = tmp_path / case
+    shutil.copy(BAD / case, src)
+    out = tmp_path / "out.obj"
+    res = runner.invoke(app, ["denoise", str(src), "-o", str(out), "--model", str(tiny_model), "--report",
+                              str(tmp_path / "r.json")])
+    assert res.exit_code == 0 and "warning" not in res.stderr.lower(), (res.output, res.stderr)
+    check = json.loads((tmp_path / "r.json").read_text())["check"]
+    assert check["ok"] and check["problem"] is None and check["flipped"] <= check["flips_allowed"]
+    V, F = load_mesh(src)
+    V2, F2 = load_mesh(out)
+    moved = float(np.linalg.norm(V2 - V, axis=1).max())
+    assert np.array_equal(F2, F) and _turned_over(V, V2, F) == 0
+    assert moved == pytest.approx(check["max_displacement"], rel=1e-6, abs=1e-12)
+    assert moved <= check["displacement_bound"]
+    assert check["anisotropy"] > 90 and "anisotropic" in res.stderr
+
+
+@pytest.fixture(scope="module")
+def needle_file(tmp_path_factory):
+    src = tmp_path_factory.mktemp("needle") / "anisotropic_100.obj"
+    shutil.copy(BAD / "anisotropic_100.obj", src)
+    return src
+
+
+@pytest.mark.filterwarnings("error")
+def test_repair_force_makes_a_thin_shape_as_thin_as_it_is(tmp_path, needle_file):
+    """Issue 21, 4 (at 100:1:1, the corpus' quick case; the issue's 1000:1:1 takes half a minute): `imd repair
+    --force` made the needle about 4 times too thick (voxels of 6.25 on a width of 2) and reported a Hausdorff
+    distance that looked small as a fraction of the diagonal. Now the voxel follows the thinnest extent, the
+    report gives the two-sided distance in the input's units (what sphparam.hausdorff measures), and the
+    checked distances along the principal axes."""
+    from sphparam import hausdorff
+
+    out = tmp_path / "fixed.ply"
+    res = runner.invoke(app, ["repair", str(needle_file), "-o", str(out), "--resolution", "32", "--force",
+                              "--report", str(tmp_path / "r.json")])
+    assert res.exit_code == 0 and "warning" not in res.stderr.lower(), (res.output, res.stderr)
+    V, F = load_mesh(needle_file)
+    V2, F2 = load_mesh(out)
+    np.testing.assert_allclose(np.ptp(V2, axis=0), np.ptp(V, axis=0), rtol=0.03, atol=0.3)  # width 2, not 8
+    stats = json.loads((tmp_path / "r.json").read_text())
+    assert stats["voxel_size"] <= 0.25 and "finer than resolution 32 gives (6.25)" in res.stderr
+    d = hausdorff(V, F, V2, F2, n_samples=50_000, seed=0)
+    assert stats["hausdorff"] == pytest.approx(d["hausdorff"] * d["bbox_diagonal"], rel=1e-9)
+    assert stats["distance"]["input_to_result"] < 0.25 and stats["distance"]["result_to_input"] < 0.75
+    assert "Hausdorff distance (input units)" in res.stdout and "thinnest extent / voxel" in res.stdout
+
+
+@pytest.mark.filterwarnings("error")
+def test_repair_refuses_a_result_too_far_from_the_input(tmp_path, needle_file, monkeypatch):
+    """Issue 21, 4: with the voxel of before the fix (monkeypatched: 32 along the longest side, 6.25, wider than
+    the needle) the result is refused: one line, exit 2, nothing written."""
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("sphparam.repair"), "MIN_ACROSS", 1e-9)
+    res = runner.invoke(app, ["repair", str(needle_file), "-o", str(tmp_path / "fixed.ply"), "--resolution", "32",
+                              "--force", "--report", str(tmp_path / "r.json")])
+    _one_error_line(res, 2, r"^imd: error: \[repair\] the repaired mesh is too far from the input: a point of the "
+                            r"(input|result) is \S+ of the input's extent from the (result|input) \(along its "
+                            r"principal axes; at most 0\.\d+\), with voxels of 6\.25 for a thinnest extent of 2; a "
+                            r"higher resolution may help$")
+    assert _files(tmp_path) == []

@@ -9,6 +9,7 @@ import typer
 from ._common import (
     REPAIR_HINT,
     Stages,
+    UserError,
     check_device,
     check_distinct_outputs,
     check_output_path,
@@ -49,7 +50,13 @@ def denoise_command(
                                 help="If IN is not closed genus 0, run `imd repair` on it first (in memory; "
                                      "--connectivity original then means the repaired mesh's)."),
 ) -> None:
-    """Denoise IN with IMD-Net and write the result in your own connectivity (or on the icosphere)."""
+    """Denoise IN with IMD-Net and write the result in your own connectivity (or on the icosphere).
+
+    A result in your connectivity that the pipeline could not make well is refused (exit 2, one line saying why,
+    nothing written): more faces turned over than the noise had turned in IN (+ 1 in 1000), or a vertex moved
+    beyond a bound derived from the noise measured on IN (at most a quarter of IN's thinnest extent); an
+    extremely anisotropic shape, e.g. a sphere scaled 1000:1:1, is the usual cause. --report has the numbers.
+    """
     from rich.console import Console
 
     console = Console(stderr=True)
@@ -104,6 +111,10 @@ def denoise_command(
             task = bar.add_task("denoise", total=1.0)
             res = run(V, F, net, r=r, seed=seed, device=device, transfer=transfer, refine=refine, **guided,
                       progress=lambda st, fr: bar.update(task, completed=fr, description=st))
+        trust = res.fidelity
+        if connectivity == "original" and not trust["ok"]:  # refused: one line, exit 2, nothing written
+            hint = "" if res.transfer == "guided" else "; the default --transfer guided may do better"
+            raise UserError(f"the denoised mesh is not trustworthy, nothing was written: {trust['problem']}{hint}")
         for note in res.notes:
             console.print(f"note: {note}")
         stages.times.update(res.seconds)
@@ -116,6 +127,7 @@ def denoise_command(
         stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
                  "connectivity": connectivity, "transfer": res.transfer, "refine": res.refine,
                  "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
+        stats["check"] = {k: v if not isinstance(v, float) or np.isfinite(v) else None for k, v in trust.items()}
         if res.transfer == "guided":
             stats["noise_estimate"] = res.noise_estimate
             # JSON has no inf / nan: an infinite width (that term off) or no residual is written as null
@@ -200,6 +212,7 @@ def _repair_if_needed(V, F, gt, inp, stages, console):
     with stages("repair"):
         res = repair(V, F)
     console.print(f"note: {inp.name} is not a closed genus-0 mesh ({problem}); repaired first: "
-                  f"{len(res.V)} vertices, Hausdorff {res.hausdorff['hausdorff']:.2e} of the bbox diagonal",
+                  f"{len(res.V)} vertices, Hausdorff {res.distance['hausdorff']:.3g} "
+                  f"({res.hausdorff['hausdorff']:.2e} of the bbox diagonal)",
                   markup=False, highlight=False, soft_wrap=True)
     return res

@@ -21,7 +21,9 @@ def repair_command(
 
     Winding-number voxelisation (robust to holes and soups), cavities filled, largest component kept,
     handles cut or tunnels plugged by simple-point growth, voxel surface smoothed and decimated back to
-    about the input size. An input that is already valid is only cleaned (unless --force).
+    about the input size. An input that is already valid is only cleaned (unless --force). The voxel is finer
+    than --resolution gives when IN is thin (8 voxels across its thinnest extent at least); a result too far
+    from IN (along its principal axes, relative to its extent along each) is refused: exit 2, nothing written.
     """
     from rich.console import Console
     from rich.table import Table
@@ -53,7 +55,8 @@ def repair_command(
                  "genus_before": res.genus_before, "problem_before": res.problem_before,
                  "voxel_genus": res.voxel_genus, "genus_after": res.genus_after,
                  "components_before": res.components_before, "hausdorff_bbox": h["hausdorff"],
-                 "mean_bbox": h["mean"], "notes": res.notes,
+                 "mean_bbox": h["mean"], "hausdorff": res.distance["hausdorff"], "distance": res.distance,
+                 "notes": res.notes,
                  "seconds": {k: round(v, 4) for k, v in stages.times.items()}}
         if report is not None:
             write_json_atomic(report, stats)
@@ -67,8 +70,14 @@ def repair_command(
     table.add_row("genus", genus, str(res.genus_after))
     table.add_row("components", str(res.components_before), "1")
     table.add_row("vertices / faces", f"{len(V)} / {len(F)}", f"{len(res.V)} / {len(res.F)}")
+    d = res.distance
+    table.add_row("Hausdorff distance (input units)", "", f"{d['hausdorff']:.3e}")
     table.add_row("Hausdorff / bbox diagonal", "", f"{h['hausdorff']:.3e}")
     table.add_row("mean distance / bbox diagonal", "", f"{h['mean']:.3e}")
+    table.add_row("thinnest extent / voxel", f"{min(d['extents']):.3e}", f"{res.voxel_size:.3e}")
+    table.add_row("input → result, result → input / extent", "",
+                  f"{d['input_to_result']:.3f}, {d['result_to_input']:.3f} (≤ {d['input_to_result_max']:g}, "
+                  f"{d['result_to_input_max']:g})")
     for k, v in stages.times.items():
         table.add_row(f"time: {k}", "", f"{v:.2f} s")
     table.add_row("time: total", "", f"{stages.total:.2f} s")

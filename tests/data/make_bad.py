@@ -52,6 +52,23 @@ EXPECTED = {
     "index_out_of_range.obj": (2, r"line 166: face index 173 is out of range: the file has 162 vertices \(1\.\.162\)"),
     "scale_1e200.ply": (2, r"coordinates too large \(largest \|coordinate\| 1\.2e\+200"),
     "scale_1e-200.ply": (2, "coordinates too small"),
+    # issue 21, 3-4: shapes the pipeline handles only in part (see DENOISE_EXPECTED, and tests/test_hostile.py for
+    # `imd denoise --transfer` and `imd repair --force` on them): a sphere scaled 1000:1:1 (the issue's), 100:1:1,
+    # and a 1 x 1 x 0.01 plate
+    "anisotropic.obj": (0, ""),
+    "anisotropic_100.obj": (0, ""),
+    "thin_plate.obj": (0, ""),
+}
+
+# `imd denoise` (the default guided transfer, with the corpus' untrained model: its network is the identity)
+# refuses a result it cannot trust: the skinny cylinder's end caps caved in to a cone nearly as deep as the radius
+DENOISE_EXPECTED = {
+    **EXPECTED,
+    "cad_skinny.stl": (2, r"not trustworthy, nothing was written: a vertex moved 0\.0479, beyond the bound 0\.025 "
+                          r"\(.* at most 0\.25 × the thinnest extent 0\.1\); the mesh is 100:1 anisotropic"),
+    "anisotropic.obj": (0, "1003:1 anisotropic"),
+    "anisotropic_100.obj": (0, "100:1 anisotropic"),
+    "thin_plate.obj": (0, "100:1 anisotropic"),
 }
 
 # `imd repair` rebuilds every input that encloses a volume, so it fixes the topology cases the other commands
@@ -151,6 +168,26 @@ def torus(R=1.0, r=0.35, n=24, m=12):
     return V, F
 
 
+def anisotropic_sphere(level=3, scale=(1000.0, 1.0, 1.0)):
+    """The unit icosphere scaled per axis (issue 21, 3: 1000:1:1, 1280 faces)."""
+    sys.path.insert(0, str(HERE.parents[1] / "packages" / "icosphere" / "src"))
+    import icosphere
+
+    V, F = icosphere.icosphere(level)
+    return V * np.asarray(scale), F
+
+
+def thin_plate(size=(1.0, 1.0, 0.01), edge=0.25):
+    """A box, its long sides split to ``edge`` (312 faces, the thin sides slivers): a thin CAD plate."""
+    import trimesh
+    from trimesh.remesh import subdivide_to_size
+
+    box = trimesh.creation.box(size)
+    V, F = subdivide_to_size(box.vertices, box.faces, edge)
+    plate = trimesh.Trimesh(V, F, process=True)  # welds the split edges' shared midpoints
+    return np.asarray(plate.vertices, dtype=np.float64), np.asarray(plate.faces, dtype=np.int64)
+
+
 def tetra():
     V = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)
     F = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
@@ -226,6 +263,9 @@ def main() -> None:
     Fr = F.copy()
     Fr[3, 1] = len(V) + 10  # written as 173 (line 162 + 4)
     obj(BAD / "index_out_of_range.obj", V, Fr)
+    obj(BAD / "anisotropic.obj", *anisotropic_sphere())
+    obj(BAD / "anisotropic_100.obj", *anisotropic_sphere(2, (100.0, 1.0, 1.0)))
+    obj(BAD / "thin_plate.obj", *thin_plate())
     (BAD / "truncated_ascii.ply").write_bytes(ply_ascii(V, F)[: -sum(len(f"3 {a} {b} {c}\n") for a, b, c in F[-20:])])
     missing = set(EXPECTED) - {p.name for p in BAD.iterdir()}
     if missing:

@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 import scipy.ndimage as ndi
 
-from sphparam import MeshTopologyError, MeshTypeError, check_mesh, repair
+from sphparam import MeshTopologyError, MeshTypeError, check_mesh, hausdorff, repair
 from sphparam.repair import (
     _ADJ6,
     _ADJ26,
     _KIND,
+    MAX_INPUT_DISTANCE,
+    MAX_RESULT_DISTANCE,
+    MIN_ACROSS,
     _grow_background,
     _grow_object,
     _is_simple,
@@ -169,6 +172,71 @@ def test_scale_invariant():
     b = repair(V * 1e-20 + 5e-20, F, resolution=RES, hausdorff_samples=500)
     np.testing.assert_allclose(b.V, a.V * 1e-20 + 5e-20, rtol=0, atol=1e-26)
     np.testing.assert_array_equal(a.F, b.F)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# thin shapes (issue 21, 4): the voxel follows the thinnest extent, the distance is checked and reported as it is
+
+
+def _thin_repair(scale):
+    V, F = icosphere(2)
+    V = V * np.asarray(scale)
+    return V, F, repair(V, F, resolution=RES, force=True, hausdorff_samples=2000)
+
+
+@pytest.fixture(scope="module")
+def needle():
+    return _thin_repair((100.0, 1.0, 1.0))
+
+
+@pytest.mark.parametrize("scale", [(100.0, 1.0, 1.0), (1.0, 1.0, 0.05)])  # a needle and a thin disc
+def test_a_thin_shape_gets_a_voxel_thinner_than_itself(scale, needle):
+    """At resolution 32 the 100:1:1 needle (width 2) got voxels of 6.25 and came back about 4 times too thick; now
+    at least MIN_ACROSS voxels span its width, and every extent comes back within a voxel or so."""
+    V, F, res = needle if scale[0] == 100.0 else _thin_repair(scale)
+    _closed_genus0(res)
+    thin = 2 * min(scale)
+    assert res.voxel_size <= thin / MIN_ACROSS * (1 + 1e-9) and any("finer than resolution" in n for n in res.notes)
+    np.testing.assert_allclose(np.ptp(res.V, axis=0), np.ptp(V, axis=0), rtol=0.03, atol=1.5 * res.voxel_size)
+    d = res.distance
+    assert d["kept_all"] and d["input_to_result"] < MAX_INPUT_DISTANCE and d["result_to_input"] < MAX_RESULT_DISTANCE
+    assert d["extents"][-1] == pytest.approx(thin, rel=0.02)
+
+
+def test_the_reported_hausdorff_is_the_two_sided_distance_in_the_inputs_units(needle):
+    V, F, res = needle
+    again = hausdorff(V, F, res.V, res.F, n_samples=2000, seed=0)
+    assert res.hausdorff == again and again["hausdorff"] == max(again["a_to_b"], again["b_to_a"])
+    assert res.distance["hausdorff"] == pytest.approx(again["hausdorff"] * again["bbox_diagonal"])
+    text = next(n for n in res.notes if n.startswith("Hausdorff distance to the input: "))
+    assert text.startswith(f"Hausdorff distance to the input: {res.distance['hausdorff']:.3g} (")
+
+
+def test_a_result_too_far_from_the_input_is_refused(monkeypatch):
+    """The voxel of before the fix (resolution 32 along the longest side, wider than the needle): refused."""
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("sphparam.repair"), "MIN_ACROSS", 1e-9)
+    V, F = icosphere(2)
+    with pytest.raises(MeshTopologyError, match=r"the repaired mesh is too far from the input: a point of the "
+                                                r"(input|result) is \S+ of the input's extent from the") as info:
+        repair(V * [100.0, 1.0, 1.0], F, resolution=RES, force=True, hausdorff_samples=2000)
+    assert info.value.test == "repair" and "with voxels of 6.25 for a thinnest extent of 2" in str(info.value)
+
+
+def test_dropped_components_and_filled_cavities_are_not_the_results_to_approach():
+    """The distance checked leaves out what the repair removes on purpose; the one reported keeps it."""
+    Va, Fa = icosphere(3)
+    Vb, Fb = icosphere(2)
+    hollow = repair(np.concatenate([Va, 0.5 * Vb]), np.concatenate([Fa, Fb[:, ::-1] + len(Va)]), resolution=RES,
+                    hausdorff_samples=2000)  # a ball with a spherical cavity: filled
+    far = repair(np.concatenate([Va, 0.6 * Vb + [3.0, 0.0, 0.0]]), np.concatenate([Fa, Fb + len(Va)]),
+                 resolution=RES, hausdorff_samples=2000)  # two balls: the smaller one dropped
+    for res, gone in ((hollow, 0.45), (far, 2.0)):
+        _closed_genus0(res)
+        assert not res.distance["kept_all"] and res.distance["input_to_result"] < 0.1, res.distance
+        assert res.distance["hausdorff"] > gone  # the cavity wall / the dropped ball: reported as they are
+    assert any("cavities" in n for n in hollow.notes) and any("dropped 1" in n for n in far.notes)
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -83,6 +83,12 @@ class DenoiseResult:
         wall time (part of the "transfer" stage, which also holds the noise estimate and the guidance).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
+    fidelity : dict
+        Whether the result may be trusted (:func:`imdnet.fidelity.fidelity` of the validated input and its result,
+        in the input's units, plus ``b``, the noise level the bound was derived from): ``ok``, ``problem``, the
+        faces turned over and the largest displacement with their limits. The check only reads the result; when
+        it fails, ``notes`` says so and the result is returned as it is (flagged, not refused: ``imd denoise``
+        refuses to write it).
     """
 
     vertices: np.ndarray
@@ -103,6 +109,7 @@ class DenoiseResult:
     validated_faces: np.ndarray | None = None
     noise_estimate: float | None = None
     filter: dict | None = None
+    fidelity: dict | None = None
 
     def _validated(self, V_other) -> np.ndarray:
         """Other positions of the user's vertices, (n, 3), in the validated input's indexing, (n', 3)."""
@@ -190,6 +197,14 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
         move together by the displacement of their mean), then ``refine`` iterations of the vertex update of
         the vertices in multi-vertex cells only. Exact with a perfect network on fine enough grids, but it
         carries the network's whole error at every vertex.
+
+    The result is then checked, read only (:func:`imdnet.fidelity.fidelity`, in ``fidelity``): faces turned over
+    relative to the input beyond those its noise had turned (+ 1 in 1000), or a vertex moved beyond a bound derived
+    from the noise measured on the input, mean a result the pipeline could not make well (typically an extremely
+    anisotropic shape, such as a sphere scaled 1000:1:1, with the "normals" or "displacement" transfer). It is
+    *flagged*, not refused: ``fidelity["ok"]`` is False and ``notes`` says why, and the result is returned as it
+    is, so that a benchmark still measures it; ``imd denoise`` refuses to write such a result (exit 2, one line).
+    A result that passes on a mesh at least :data:`imdnet.fidelity.ANISOTROPY`:1 anisotropic gets a note too.
 
     Parameters
     ----------
@@ -316,11 +331,34 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     out[kept] = out_clean[vmap[kept]] * scale + centre
     times["transfer"] = time.perf_counter() - t
     report("transfer", 1.0)
+    t = time.perf_counter()
+    trust = _fidelity(Vc, out_clean * scale + centre, Fc, Vn, noise, notes)
+    times["check"] = time.perf_counter() - t
     return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
                          notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale),
                          parametrization=S, transfer=transfer, refine=int(refine),
-                         validated_faces=np.asarray(Fc, dtype=np.int64), noise_estimate=noise, filter=params)
+                         validated_faces=np.asarray(Fc, dtype=np.int64), noise_estimate=noise, filter=params,
+                         fidelity=trust)
+
+
+def _fidelity(Vc, V_out, Fc, Vn, noise, notes) -> dict:
+    """:func:`imdnet.fidelity.fidelity` of a result, with the noise level the guided transfer measured (or, for the
+    other transfers, measured here) as ``b``; a note when it fails, or when it passes on an anisotropic mesh."""
+    from imdnet.fidelity import ANISOTROPY, fidelity
+
+    if noise is None:
+        from imdnet.guided import estimate_noise
+
+        noise = estimate_noise(Vn, Fc)
+    trust = {**fidelity(Vc, V_out, Fc, noise), "b": float(noise)}
+    if not trust["ok"]:
+        notes.append(f"the result is not trustworthy: {trust['problem']}")
+    elif trust["anisotropy"] >= ANISOTROPY:
+        notes.append(f"the mesh is {trust['anisotropy']:.0f}:1 anisotropic (thinnest extent {trust['thinnest']:.3g}); "
+                     f"the result passed the checks: {trust['flipped']} faces turned over, the largest displacement "
+                     f"{trust['max_displacement']:.3g} within the bound {trust['displacement_bound']:.3g}")
+    return trust
 
 
 def _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> dict:

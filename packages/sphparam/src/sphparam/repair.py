@@ -16,7 +16,12 @@ Pipeline (sphparam-notes §9.2, "simple-point region growing"):
    flips get stuck, the boundary of the object's cubical complex on a grid twice as fine is used instead
    (a cell per voxel, per face-adjacent pair, per full 2x2 square and per full 2x2x2 block: always
    well-composed, same topology);
-5. Taubin smoothing, quadric decimation to about the input size, final :func:`sphparam.validate_mesh`.
+5. Taubin smoothing, quadric decimation to about the input size, final :func:`sphparam.validate_mesh`;
+6. the distance to the input, both ways, along the input's principal axes as a fraction of its extent along
+   each: a result too far is refused.
+
+The voxel is fine enough for the thinnest extent of the input (at least :data:`MIN_ACROSS` voxels across it,
+within :data:`MAX_VOXELS`): a voxel wider than the shape makes it several times too thick.
 """
 
 from __future__ import annotations
@@ -43,6 +48,22 @@ PAD = 2
 #: Smallest output size when ``target_faces`` is not given (tiny inputs such as a tetrahedron would
 #: otherwise be decimated into a crude polyhedron).
 MIN_FACES = 500
+#: Voxels across the thinnest extent of the input (its smallest bounding-box side or principal extent) at
+#: least: finer than ``resolution`` gives when the shape is thin (a 1000:1:1 ellipsoid at resolution 128 got
+#: a voxel 8 times its width and came back 3.4 times too thick).
+MIN_ACROSS = 8
+#: Largest grid (voxels, padding included) that a thin shape's finer voxel may make: about what resolution 256
+#: gives a cube. A shape too thin for it gets fewer voxels across (noted) and the distance check below decides.
+MAX_VOXELS = 256**3
+#: Distances are measured along the input's principal axes, each as a fraction of the input's extent along it
+#: (both meshes scaled so that those extents are 1): a tip of a 1000:1 needle shortened by a voxel is nothing, a
+#: thin side moved by a voxel is a lot. Refused when a point of the input (the part kept: not the components
+#: dropped, nor the walls of the cavities filled) is farther from the result than this: a result too thick, or
+#: a lost part. The voxel quantisation gives up to 0.16 at resolution 16 (tests/test_repair.py, the corpus).
+MAX_INPUT_DISTANCE = 0.25
+#: Refused when a point of the result is farther from the input than this (same units). Larger: the lid over a
+#: hole and the cap of a cut handle lie away from the input by design (0.49 on the open cube's lid).
+MAX_RESULT_DISTANCE = 0.75
 
 
 @dataclass
@@ -69,7 +90,14 @@ class RepairResult:
         Genus of the voxelised shape before the topology control (0 when no handle had to be cut).
     hausdorff : dict
         :func:`sphparam.hausdorff` between the input (A, the normaliser) and the result: ``hausdorff``,
-        ``mean``, ``rms`` ... as fractions of the input's bounding-box diagonal.
+        ``mean``, ``rms`` ... as fractions of the input's bounding-box diagonal (``bbox_diagonal``).
+    distance : dict
+        What is checked: ``hausdorff`` and ``mean``, the same in the input's units; ``input_to_result`` and
+        ``result_to_input``, the one-sided maxima along the input's principal axes, each as a fraction of the
+        input's extent along it (``extents``, in the input's units), measured on the part of the input that
+        was kept (``kept_all``: False when components were dropped or cavity walls filled); their limits
+        ``input_to_result_max`` and ``result_to_input_max`` (:data:`MAX_INPUT_DISTANCE`,
+        :data:`MAX_RESULT_DISTANCE`).
     notes : list of str
         Human-readable account of what changed.
     voxel_size : float
@@ -96,6 +124,7 @@ class RepairResult:
     notes: list[str] = field(default_factory=list)
     voxel_size: float = 0.0
     seconds: dict = field(default_factory=dict)
+    distance: dict = field(default_factory=dict)
 
 
 def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, force: bool = False,
@@ -114,7 +143,8 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     F : (m, 3) integer array
         Triangles: open, unwelded, non-manifold, inconsistently oriented or in several pieces are all fine.
     resolution : int
-        Voxels along the longest side of the bounding box (16 to 256).
+        Voxels along the longest side of the bounding box (16 to 256), or more when the shape is thin: at
+        least :data:`MIN_ACROSS` across its thinnest extent (within :data:`MAX_VOXELS` voxels).
     target_faces : int, optional
         Faces of the rebuilt mesh; default: the input's face count, at least ``MIN_FACES`` (500). Not used
         when a valid input is returned as it is.
@@ -137,7 +167,8 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     MeshTopologyError
         A ``ValueError``: with the failed test ``shape``, ``dtype`` (also a ``TypeError``), ``finite`` or
         ``index`` for unusable arrays (nothing reaches libigl before these checks), or ``repair`` when the
-        input encloses no volume at this resolution or the result failed the final check.
+        input encloses no volume at this resolution, the result failed the final check, or it is too far from
+        the input (:data:`MAX_INPUT_DISTANCE`, :data:`MAX_RESULT_DISTANCE`; the message gives the distances).
     ValueError
         For a ``resolution`` or ``target_faces`` out of range.
 
@@ -168,7 +199,8 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     scale = float((hi - lo).max())
     if not scale > 0.0:
         raise MeshTopologyError("repair", "all vertices coincide: the input encloses no volume")
-    h = 1.0 / resolution  # in units of the longest side
+    thin = _thinnest(Vu)
+    h = _voxel(lo, hi, scale, thin, resolution)  # in units of the longest side
 
     notes: list[str] = []
     genus_before, problem, clean = _diagnose(V, F)
@@ -189,18 +221,24 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
         d = hausdorff(Vu, Fu, Vc, Fc, n_samples=hausdorff_samples, seed=seed)
         seconds["verify"] = time.perf_counter() - t
         return RepairResult(V=Vc, F=Fc, genus_before=0, problem_before=None, genus_after=0, components_before=1,
-                            voxel_genus=0, hausdorff=d, notes=notes, voxel_size=h * scale, seconds=seconds)
+                            voxel_genus=0, hausdorff=d, notes=notes, voxel_size=h * scale, seconds=seconds,
+                            distance=_distance(d, Vu, Fu, Vc, Fc, True, hausdorff_samples, seed))
     if problem is not None:
         notes.append(f"input: {problem}")
     if components > 1 and not (problem or "").startswith("[components]"):
         notes.append(f"input has {components} connected components")
+    if h < 1.0 / resolution:
+        across = thin / (h * scale)
+        notes.append(f"voxel {h * scale:.3g}, finer than resolution {resolution} gives ({scale / resolution:.3g}): "
+                     f"{across:.3g} voxels across the thinnest extent {thin:.3g}"
+                     + (f" (at most {MAX_VOXELS} voxels)" if across < MIN_ACROSS - 1e-9 else ""))
     centre = 0.5 * (lo + hi)
     Vn = np.ascontiguousarray((Vu - centre) / scale)  # longest side 1, centred: scale-free from here on
 
     t = time.perf_counter()
     # n voxels per axis centred on the bbox: a bbox side that is a whole number of voxels lies halfway
     # between voxel centres (no centre on an axis-aligned face, where the winding number is 1/2)
-    shape = tuple(max(int(np.ceil((hi[a] - lo[a]) / scale / h - 1e-9)), 1) + 2 * PAD for a in range(3))
+    shape = _grid_shape(lo, hi, scale, h)
     origin = -0.5 * (np.array(shape) - 1) * h  # centre of voxel (0, 0, 0)
     occ = _occupancy(Vn, Fu, origin, h, shape)
     # two layers of outside around everything (the growth reads 26 neighbours without bounds checks)
@@ -258,13 +296,99 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     if report["flipped"]:  # pragma: no cover - the cuberille is built outward
         notes.append("faces were flipped to point outwards")
     d = hausdorff(Vu, Fu, Vout, Fout, n_samples=hausdorff_samples, seed=seed)
-    notes.append(f"Hausdorff distance to the input: {d['hausdorff']:.3g} of the bbox diagonal "
-                 f"({d['hausdorff'] * d['bbox_diagonal'] / (h * scale):.2f} voxels), mean {d['mean']:.2g}"
+    kept = _kept_faces(Vn, Fu, M, origin, h)
+    Vk, Fk = Vu, Fu
+    if not kept.all():  # the components dropped and the cavity walls filled are not the result's to approach
+        used_k = np.unique(Fu[kept])
+        renum = np.full(len(Vu), -1, dtype=np.int64)
+        renum[used_k] = np.arange(len(used_k))
+        Vk, Fk = np.ascontiguousarray(Vu[used_k]), np.ascontiguousarray(renum[Fu[kept]])
+    dist = _distance(d, Vk, Fk, Vout, Fout, bool(kept.all()), hausdorff_samples, seed)
+    absolute = d["hausdorff"] * d["bbox_diagonal"]
+    notes.append(f"Hausdorff distance to the input: {absolute:.3g} ({d['hausdorff']:.3g} of the bbox diagonal, "
+                 f"{absolute / (h * scale):.2f} voxels), mean {d['mean'] * d['bbox_diagonal']:.2g}; along the "
+                 f"input's principal axes, as fractions of its extent along each (thinnest {thin:.3g}): "
+                 f"{dist['input_to_result']:.3g} from the input{'' if dist['kept_all'] else ' kept'} to the result, "
+                 f"{dist['result_to_input']:.3g} back"
                  + ("; its maximum is where the new surface closes a cut or a plug" if topo_note else ""))
     seconds["verify"] = time.perf_counter() - t
+    for key, what in (("input_to_result", "a point of the input is {:.3g} of the input's extent from the result"),
+                      ("result_to_input", "a point of the result is {:.3g} of the input's extent from the input")):
+        if dist[key] > dist[key + "_max"]:
+            raise MeshTopologyError(
+                "repair", f"the repaired mesh is too far from the input: {what.format(dist[key])} (along its "
+                          f"principal axes; at most {dist[key + '_max']:.3g}), with voxels of {h * scale:.3g} for a "
+                          f"thinnest extent of {thin:.3g}; a higher resolution may help")
     return RepairResult(V=Vout, F=Fout, genus_before=genus_before, problem_before=problem, genus_after=0,
                         components_before=components, voxel_genus=voxel_genus, hausdorff=d, notes=notes,
-                        voxel_size=h * scale, seconds=seconds)
+                        voxel_size=h * scale, seconds=seconds, distance=dist)
+
+
+def _thinnest(V: np.ndarray) -> float:
+    """The smallest of the bounding-box sides and the principal extents of the points ``V``."""
+    X = V - V.mean(axis=0)
+    axes = np.linalg.svd(X, full_matrices=False)[2]  # (3, 3) principal directions
+    return float(min(np.ptp(V, axis=0).min(), np.ptp(X @ axes.T, axis=0).min()))
+
+
+def _grid_shape(lo: np.ndarray, hi: np.ndarray, scale: float, h: float) -> tuple[int, int, int]:
+    """Voxels per axis (padding included) for a voxel ``h`` in units of the longest side ``scale``."""
+    return tuple(max(int(np.ceil((hi[a] - lo[a]) / scale / h - 1e-9)), 1) + 2 * PAD for a in range(3))
+
+
+def _voxel(lo: np.ndarray, hi: np.ndarray, scale: float, thin: float, resolution: int) -> float:
+    """The voxel edge in units of the longest side: ``1 / resolution``, or finer for :data:`MIN_ACROSS` voxels
+    across the thinnest extent ``thin``, but not so fine that the grid outgrows :data:`MAX_VOXELS`."""
+    h = 1.0 / resolution
+    h_thin = thin / scale / MIN_ACROSS
+    if not 0.0 < h_thin < h:  # thick enough, or flat (then nothing encloses a volume: the caller says so)
+        return h
+    h_fit = max(h_thin, float(np.prod((hi - lo) / scale)) ** (1 / 3) / MAX_VOXELS ** (1 / 3))
+    while np.prod(_grid_shape(lo, hi, scale, h_fit), dtype=np.float64) > MAX_VOXELS:
+        h_fit *= 1.02
+    return min(h, h_fit)
+
+
+def _kept_faces(Vn: np.ndarray, F: np.ndarray, M: np.ndarray, origin: np.ndarray, h: float) -> np.ndarray:
+    """(m,) bool: the faces of the input's connected components that touch the boundary of the voxel object
+    ``M`` that was kept (a vertex with voxels of ``M`` and of its outside among its 27 nearest); the others are
+    components dropped (far from ``M``) or cavity walls filled (deep inside it)."""
+    idx = np.rint((Vn - origin) / h).astype(np.int64)  # (n, 3) nearest voxel centre
+    shape = np.array(M.shape)
+    inside = np.zeros(len(Vn), dtype=bool)
+    outside = np.zeros(len(Vn), dtype=bool)
+    for off in np.stack(np.meshgrid(*[(-1, 0, 1)] * 3, indexing="ij"), axis=-1).reshape(-1, 3):
+        q = np.clip(idx + off, 0, shape - 1)
+        m = M[q[:, 0], q[:, 1], q[:, 2]]
+        inside |= m
+        outside |= ~m
+    _, weld = np.unique(Vn, axis=0, return_inverse=True)  # components as in _components: shared positions join
+    G = weld.reshape(-1)[F]
+    n = int(G.max()) + 1
+    a = np.concatenate([G[:, 0], G[:, 1]])
+    b = np.concatenate([G[:, 1], G[:, 2]])
+    _, lab = connected_components(sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)), directed=False)
+    keep = np.zeros(int(lab.max()) + 1, dtype=bool)
+    keep[lab[weld.reshape(-1)[inside & outside]]] = True
+    return keep[lab[G[:, 0]]]
+
+
+def _distance(d: dict, Vk: np.ndarray, Fk: np.ndarray, Vout: np.ndarray, Fout: np.ndarray, kept_all: bool,
+              samples: int, seed: int) -> dict:
+    """:attr:`RepairResult.distance`: ``d``, the Hausdorff distance between the input and the result, in the input's
+    units, and the one-sided distances between the input kept ``(Vk, Fk)`` and the result along ``Vk``'s principal
+    axes, each scaled by ``Vk``'s extent along it."""
+    c = Vk.mean(axis=0)
+    axes = np.linalg.svd(Vk - c, full_matrices=False)[2]  # (3, 3) principal directions
+    extent = np.ptp((Vk - c) @ axes.T, axis=0)
+    extent = np.maximum(extent, 1e-12 * extent.max())
+    dn = hausdorff(np.ascontiguousarray(((Vk - c) @ axes.T) / extent), Fk,
+                   np.ascontiguousarray(((Vout - c) @ axes.T) / extent), Fout, n_samples=samples, seed=seed)
+    return {"hausdorff": d["hausdorff"] * d["bbox_diagonal"], "mean": d["mean"] * d["bbox_diagonal"],
+            "input_to_result": dn["a_to_b"] * dn["bbox_diagonal"],
+            "result_to_input": dn["b_to_a"] * dn["bbox_diagonal"],
+            "extents": [float(e) for e in extent], "kept_all": kept_all,
+            "input_to_result_max": MAX_INPUT_DISTANCE, "result_to_input_max": MAX_RESULT_DISTANCE}
 
 
 def _occupancy(V: np.ndarray, F: np.ndarray, origin: np.ndarray, h: float, shape) -> np.ndarray:
