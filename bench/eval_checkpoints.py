@@ -11,13 +11,16 @@ The spherical maps of the noisy copies are shared by every model (cached with --
 the transfer run per model. Prints the mean per (model, group, b), then one line per model with the mean over
 groups and levels of each measure's ratio to the first model's (below 1: better than the first).
 
+Every model runs at icosphere level -r (default 6, the level `imd denoise` runs the default model at).
+
 Usage: python bench/eval_checkpoints.py MODEL [MODEL ...] [--real-cad DIR] [--levels 0.1,0.2,0.5] [--cache DIR]
-                                        [--shapes a,b] [--max-parts N]
+                                        [--shapes a,b] [--max-parts N] [-r 6] [--results DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 from pathlib import Path
 
@@ -28,7 +31,7 @@ from eval_guided import SHARED, normalised
 
 from imdnet.benchmark import noisy_copy
 from imdnet.checkpoint import load_model
-from imdnet.denoise import run
+from imdnet.denoise import _at_level, run
 from imdnet.metrics import angular_error, distance_error
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
@@ -65,10 +68,14 @@ def main():
     ap.add_argument("--real-cad", default="", help="folder made by `imd dataset cad` (its validation parts)")
     ap.add_argument("--max-parts", type=int, default=0, help="at most this many real CAD parts (0: all)")
     ap.add_argument("--cache", default="", help="folder for the noisy copies' spherical maps")
+    ap.add_argument("-r", type=int, default=6, help="icosphere level every model runs at (the weights do not "
+                                                    "depend on it; 0: each model's own)")
+    ap.add_argument("--results", default="", help="folder keeping each model's rows (by file hash and level), so "
+                                                  "that a model already scored is not run again")
     args = ap.parse_args()
     levels = [float(x) for x in args.levels.split(",")]
     cache = Path(args.cache) if args.cache else None
-    models = [load_model(m) for m in args.models]
+    models = [_at_level(*load_model(m), args.r or None) for m in args.models]
     names = set(args.shapes.split(",")) if args.shapes else set(models[0][1].get("val_shapes", []))
     cases = []
     for group, name, V, F in shapes(names, args.real_cad, args.max_parts):
@@ -81,16 +88,28 @@ def main():
                                               for g in ("shared", "real cad")))
     rows = []
     for path, (model, info) in zip(args.models, models):
+        key = f"{hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]}_r{model.r}_{len(cases)}.json"
+        kept = Path(args.results) / key if args.results else None
+        if kept is not None and kept.exists():
+            rows += [{**row, "model": path} for row in json.loads(kept.read_text())]
+            print(f"kept {path} ({kept.name})", flush=True)
+            continue
+        mine = []
         for group, name, b, V, F, noisy, S in cases:
             res = run(noisy, F, model, parametrization=S)
             gt = res.surface_normals_of(V)
-            rows.append({"model": path, "group": group, "b": b, "mesh": name,
+            mine.append({"model": path, "group": group, "b": b, "mesh": name,
                          "field_noisy": surface_angle(res.remeshed, res.icosphere_faces, gt),
                          "field": surface_angle(res.icosphere_vertices, res.icosphere_faces, gt),
                          "imd": float(angular_error(res.vertices, V, F)),
                          "E_D": float(distance_error(res.vertices, V)),
                          "noisy": float(angular_error(noisy, V, F))})
-        print(f"done {path} (steps {info.get('steps', '?')}, epoch {info.get('epoch', '?')})", flush=True)
+        rows += mine
+        if kept is not None:
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            kept.write_text(json.dumps(mine))
+        print(f"done {path} at r={model.r} (steps {info.get('steps', '?')}, epoch {info.get('epoch', '?')})",
+              flush=True)
     print("\n| model | group | b | meshes | E_θ noisy | field noisy | field | imd E_θ | imd E_D |")
     print("|---|---|---|---|---|---|---|---|---|")
     means = {}

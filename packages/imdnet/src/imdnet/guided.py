@@ -546,13 +546,13 @@ def adaptive_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, b: float, max_v
     >>> adaptive_filter(W, F, per_face_normals(V, F), 0.2)[1]["content"]  # a sphere is smooth everywhere
     'smooth'
     """
-    rule = {"noise": b} if b > 0 else {"stop": None}
+    rule = {"noise": b} if b > 0 else {"noise": None, "stop": None}  # no noise measured: no stopping rule
     params = {**strength(b, "crease"), **overrides}
-    out = refereed_filter(V, F, G, **params, **rule, max_vertex_iters=max_vertex_iters)
+    out = refereed_filter(V, F, G, **{**params, **rule}, max_vertex_iters=max_vertex_iters)
     angle = median_dihedral(out.vertices, F)
     content = "crease"
     if angle > CREASE_ANGLE or out.refused:
         content = "smooth"
         params = {**strength(b, "smooth"), **overrides}
-        out = refereed_filter(V, F, G, **params, **rule, max_vertex_iters=max_vertex_iters)
+        out = refereed_filter(V, F, G, **{**params, **rule}, max_vertex_iters=max_vertex_iters)
     return out, {"content": content, "crease_angle": angle, **params}
