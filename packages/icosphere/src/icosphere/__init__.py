@@ -21,6 +21,7 @@ from .atlas import (
     vertex_to_pixel,
 )
 from .dual import DualCells, dual_cells, spherical_triangle_area, vertex_areas
+from .edges import edges
 from .grid import icosphere
 from .neighbors import lattice_neighbors, neighbors, pentagon_mask
 from .nesting import coarsen_index
@@ -35,6 +36,7 @@ __all__ = [
     "atlas_shape",
     "coarsen_index",
     "dual_cells",
+    "edges",
     "icosphere",
     "lattice_neighbors",
     "n_faces",
