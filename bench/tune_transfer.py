@@ -3,7 +3,7 @@
 Chooses `imdnet.denoise.DEFAULT_REFINE["normals"]` on meshes that are neither the model's validation meshes (which
 `bench/eval_denoise.py` reports on) nor, ideally, its training shapes (on those the network is better than on
 new shapes, which favours following it further): give mesh files or folders (e.g. fresh procedural shapes,
-`imd dataset synth 20 DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise
+`imd dataset synth 20 -o DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise
 level b (Gaussian along normals, σ = b · mean edge length, noise seed = level index), the noisy copy is
 parametrized once (cached with --cache) and denoised with `imdnet.denoise.run` for each transfer:
   normals k   the vertex update from the noisy positions towards the network's normal field, k iterations;

@@ -20,19 +20,20 @@ runner = CliRunner()
 
 
 def test_dataset_synth_kinds(tmp_path):
-    res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "s"), "--seed", "2", "--kinds", "lowpoly"])
+    res = runner.invoke(app, ["dataset", "synth", "1", "-o", str(tmp_path / "s"), "--seed", "2", "--kinds", "lowpoly"])
     assert res.exit_code == 0, res.output
     manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
     assert manifest["kinds"] == ["lowpoly"] and manifest["shapes"][0]["file"] == "00000_lowpoly.ply"
     V, F = load_mesh(tmp_path / "s" / "00000_lowpoly.ply")
     assert len(V) - len(F) // 2 == 2 and len(V) < 2500
-    res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "t"), "--kinds", "cad,teapot"])
+    res = runner.invoke(app, ["dataset", "synth", "1", "-o", str(tmp_path / "t"), "--kinds", "cad,teapot"])
     assert res.exit_code == 2 and "teapot" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "t").exists()
 
 
 def test_dataset_synth_vertices(tmp_path):
-    res = runner.invoke(app, ["dataset", "synth", "2", str(tmp_path / "s"), "--kinds", "cad", "--vertices", "800"])
+    res = runner.invoke(app, ["dataset", "synth", "2", "-o", str(tmp_path / "s"), "--kinds", "cad", "--vertices",
+                              "800"])
     assert res.exit_code == 0, res.output
     manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
     assert manifest["target_vertices"] == 800
@@ -46,11 +47,11 @@ def test_dataset_synth_vertices(tmp_path):
                            (["--vertices", "50"], "vertex count 50 is outside the range of kind 'cad': 100..200000"),
                            (["--vertices", "800", "--kinds", "cad,blob"], "kind 'blob'"),
                            (["--vertices", "2000", "--kinds", "lowpoly"], "300..1500")):
-        res = runner.invoke(app, ["dataset", "synth", "1", str(tmp_path / "t"), *extra])
+        res = runner.invoke(app, ["dataset", "synth", "1", "-o", str(tmp_path / "t"), *extra])
         assert res.exit_code == 2 and message in res.stderr, res.output
         assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.output
         assert not (tmp_path / "t").exists()
-    res = runner.invoke(app, ["dataset", "synth", "3", str(tmp_path / "s"), "--kinds", "cad"])  # no mixing
+    res = runner.invoke(app, ["dataset", "synth", "3", "-o", str(tmp_path / "s"), "--kinds", "cad"])  # no mixing
     assert res.exit_code == 2 and "vertex count 800" in res.stderr
 
 

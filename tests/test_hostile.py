@@ -60,7 +60,7 @@ def _args(command, src, out, model):
     if command == "denoise":
         return ["denoise", str(src), "-o", str(out), "--model", str(model)]
     if command == "noise":
-        return ["noise", str(src), "-o", str(out), "--b", "0.2"]
+        return ["noise", str(src), "-o", str(out), "--noise", "0.2"]
     if command == "repair":
         return ["repair", str(src), "-o", str(out), "--resolution", "32"]
     return ["dataset", "build", str(src), "-o", str(out), "-r", "2"]
@@ -336,7 +336,7 @@ WRITERS = {
     "repair --report": ["repair", "{src}", "-o", "{tmp}/m.ply", "--resolution", "32", "--report", "{out}/r.json"],
     "noise": ["noise", "{src}", "-o", "{out}/m.ply"],
     "dataset build": ["dataset", "build", "{src}", "-o", "{out}/data", "-r", "2"],
-    "dataset synth": ["dataset", "synth", "1", "{out}/synth", "--kinds", "lowpoly"],
+    "dataset synth": ["dataset", "synth", "1", "-o", "{out}/synth", "--kinds", "lowpoly"],
     "dataset cad": ["dataset", "cad", "{parts}", "-o", "{out}/cad", "--vertices", "1000"],
     "train": ["train", "{data}", "-o", "{out}/run", "-r", "2", "--widths", "4,6", "--epochs", "1", "--batch-size", "2",
               "--samples-per-shape", "1"],

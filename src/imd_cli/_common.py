@@ -99,6 +99,36 @@ def fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+def one_of(values) -> str:
+    """``"a or b"`` for two values, ``"one of a, b, c"`` for more: the wording of every choice error."""
+    values = tuple(values)
+    return f"{values[0]} or {values[1]}" if len(values) == 2 else f"one of {', '.join(values)}"
+
+
+def choice(flag: str, values: tuple[str, ...]) -> dict:
+    """``parser=`` and ``metavar=`` of a ``typer.Option`` that takes one of ``values``.
+
+    The values are listed in ``--help`` (``<a|b|c>``) and checked while the command line is parsed, before the
+    command runs: a value outside them is one line, exit 2 (``--kind must be one of gaussian, impulsive,
+    tangential, got 'pink'``). The option's value is the string itself. The CLI keeps its own copy of each
+    library's choices (importing the libraries would slow every ``--help``); tests/test_cli.py checks they agree.
+
+    Examples
+    --------
+    >>> sorted(choice("--rule", ("paper", "barycentric")))
+    ['metavar', 'parser']
+    """
+    values = tuple(values)
+
+    def parse(value):
+        if value is None or value in values:
+            return value
+        typer.echo(f"imd: error: {flag} must be {one_of(values)}, got {value!r}", err=True)
+        raise typer.Exit(2)
+
+    return {"parser": parse, "metavar": "<" + "|".join(values) + ">"}
+
+
 #: ``MeshTopologyError.test`` values that `imd repair` fixes (a mesh that encloses a volume, rebuilt closed genus 0)
 REPAIRABLE = frozenset({"degenerate", "duplicate_faces", "components", "boundary", "nonmanifold_edges",
                         "nonmanifold_vertices", "winding", "genus"})

@@ -23,8 +23,28 @@ app = typer.Typer(
 )
 
 
+def _version(value: bool) -> None:
+    """``imd --version``: the version of imd-cli and of the four libraries, read from their metadata (no import)."""
+    if not value:
+        return
+    from importlib.metadata import PackageNotFoundError, version
+
+    def of(dist):
+        try:
+            return version(dist)
+        except PackageNotFoundError:
+            return "not installed"
+
+    libs = ", ".join(f"{d} {of(d)}" for d in ("imd-icosphere", "imd-sphparam", "imd-icoconv", "imdnet"))
+    typer.echo(f"imd {of('imd-cli')} ({libs})")
+    raise typer.Exit(0)
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                 help="Print the versions of imd and its libraries and exit."),
+) -> None:
     """Icosahedral mesh denoising (IMD-Net) toolkit. Run `imd COMMAND --help` for a command's options."""
 
 

@@ -21,12 +21,16 @@ import typer
 from ._common import (
     UserError,
     check_output_folder,
+    choice,
     fail,
     removing_new_folder,
     user_errors,
     worker_signals,
     write_json_atomic,
 )
+from .bench_ablation import ABLATIONS
+
+SPLITS = ("all", "val", "train")
 
 _FIELDS = ("mesh", "vertices", "b", "seed", "method", "E_theta", "E_D", "E_theta_ico", "E_D_ico", "seconds")
 
@@ -196,19 +200,19 @@ def bench_command(
                                 "denoise`'s default, the guided transfer; imdnet-normals / imdnet-displacement: "
                                 "the same pipeline with --transfer normals / displacement)."),
     seed: int = typer.Option(0, "--seed", help="Noise and parametrization seed."),
-    out: Path = typer.Option(Path("bench_out"), "--out", help="Output folder (created; reruns resume)."),
+    out: Path = typer.Option(Path("bench_out"), "-o", "--out", help="Output folder (created; reruns resume)."),
     model: Path = typer.Option(None, "--model", help="Model for the imdnet methods (default: the shipped "
                                "model)."),
-    r: int = typer.Option(None, "-r", help="Remeshing level (default: the model's)."),
-    split: str = typer.Option("all", "--split", help="all|val|train: only the model's validation (or "
-                              "training) shapes, matched by file name."),
+    r: int = typer.Option(None, "-r", "--level", help="Remeshing level (default: the model's)."),
+    split: str = typer.Option("all", "--split", **choice("--split", SPLITS), help="Only the model's validation "
+                              "(or training) shapes, matched by file name."),
     max_vertices: int = typer.Option(0, "--max-vertices", help="Skip meshes with more vertices (0: no limit)."),
     workers: int = typer.Option(1, "--workers", help="Meshes benchmarked in parallel."),
     render_meshes: int = typer.Option(3, "--render-meshes", help="Meshes in the render grid (0: none)."),
     render_noise: float = typer.Option(None, "--render-noise", help="Noise level of the render grid "
                                        "(default: the middle one)."),
-    ablation: str = typer.Option(None, "--ablation", help="subdivision|parametrization|architecture|depth "
-                                 "instead of the method comparison."),
+    ablation: str = typer.Option(None, "--ablation", **choice("--ablation", ABLATIONS),
+                                 help="An ablation instead of the method comparison."),
     levels: str = typer.Option("5,6,7", "--levels", help="--ablation subdivision: the levels r."),
     steps: int = typer.Option(60, "--steps", help="Training-based ablations: optimiser steps per model."),
     ablation_r: int = typer.Option(4, "--ablation-r", help="Training-based ablations: icosphere level."),
@@ -238,10 +242,8 @@ def bench_command(
         if any(out.resolve() == p.resolve().parent for p in paths):
             raise UserError(f"--out {out} is an input folder: choose a separate output folder")
         if ablation is not None:
-            from .bench_ablation import ABLATIONS, run_ablation
+            from .bench_ablation import run_ablation
 
-            if ablation not in ABLATIONS:
-                raise UserError(f"--ablation must be one of {', '.join(ABLATIONS)}, got {ablation!r}")
             if steps < 1 or params < 1:
                 raise UserError(f"--steps and --params must be >= 1, got {steps} and {params}")
             with removing_new_folder(out):
@@ -254,8 +256,6 @@ def bench_command(
         bad = [m for m in chosen if m not in METHODS]
         if not chosen or bad:
             raise UserError(f"--methods: unknown {', '.join(bad) or '(none given)'}; choose from {', '.join(METHODS)}")
-        if split not in ("all", "val", "train"):
-            raise UserError(f"--split must be all, val or train, got {split!r}")
         if model is not None and not model.exists():
             raise UserError(f"--model {model}: no such file")
         if model is not None and model.is_dir():

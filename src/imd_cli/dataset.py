@@ -16,7 +16,7 @@ dataset_app = typer.Typer(help="Build training datasets.", no_args_is_help=True)
 def build_command(
     sources: list[Path] = typer.Argument(..., metavar="SRC...", help="Mesh files and/or folders of mesh files."),
     out: Path = typer.Option(..., "-o", "--out", help="Dataset folder (created; existing shapes are kept)."),
-    r: int = typer.Option(6, "-r", help="Icosphere level of the stored clean remeshing."),
+    r: int = typer.Option(6, "-r", "--level", help="Icosphere level of the stored clean remeshing."),
     workers: int = typer.Option(1, "--workers", help="Parallel processes."),
     seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
 ) -> None:
@@ -72,7 +72,7 @@ def build_command(
 @dataset_app.command("synth")
 def synth_command(
     n: int = typer.Argument(..., help="Number of shapes."),
-    out: Path = typer.Argument(..., help="Folder for the generated meshes (binary PLY)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Folder for the generated meshes (binary PLY; created)."),
     seed: int = typer.Option(0, "--seed"),
     kinds: str = typer.Option("cad,blob", "--kinds", help="Comma-separated kinds to cycle through: cad, blob, "
                               "limbed (body with thin limbs), lowpoly (CAD part, 300-1500 vertices)."),
@@ -87,7 +87,7 @@ def synth_command(
 
         if n < 1:
             raise ValueError(f"N must be >= 1, got {n}")
-        check_output_folder(out, "OUT")
+        check_output_folder(out, "-o")
         chosen = tuple(k for k in kinds.split(",") if k)
         n_vertices = None
         if vertices is not None:

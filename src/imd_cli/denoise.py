@@ -8,29 +8,44 @@ import typer
 
 from ._common import (
     REPAIR_HINT,
+    REPAIRABLE,
     Stages,
     UserError,
     check_device,
     check_distinct_outputs,
+    check_output_folder,
     check_output_path,
+    choice,
+    fail,
+    removing_new_folder,
     user_errors,
+    worker_signals,
     write_json_atomic,
 )
 
+CONNECTIVITIES = ("original", "icosphere")
+#: imdnet.denoise.TRANSFERS (kept here so that --help imports no torch; tests/test_cli.py checks they agree)
+TRANSFERS = ("guided", "normals", "displacement")
+#: what a failed file of a batch, or a single IN, adds to a topology problem that `imd repair` fixes
+_HINT = REPAIR_HINT.replace("fix: ", "fix: pass --repair, or ")
+
 
 def denoise_command(
-    inp: Path = typer.Argument(..., metavar="IN", help="Noisy closed genus-0 mesh (OBJ, PLY, STL or OFF)."),
-    out: Path = typer.Option(..., "-o", "--output", help="Denoised mesh (format by extension)."),
+    inputs: list[Path] = typer.Argument(..., metavar="IN", help="Noisy closed genus-0 mesh (OBJ, PLY, STL or "
+                                        "OFF); several files, folders of them or glob patterns denoise a batch."),
+    out: Path = typer.Option(..., "-o", "--output", help="Denoised mesh (format by extension); for a batch (several "
+                             "IN, a folder, a glob, or -o an existing folder) the folder for DIR/<IN's name>."),
     model: Path = typer.Option(None, "--model", help="Model file (.safetensors); default: the shipped model."),
-    r: int = typer.Option(None, "-r", help="Icosphere level (default: the model's)."),
-    connectivity: str = typer.Option("original", "--connectivity", help="original|icosphere."),
+    r: int = typer.Option(None, "-r", "--level", help="Icosphere level (default: the model's)."),
+    connectivity: str = typer.Option("original", "--connectivity", **choice("--connectivity", CONNECTIVITIES),
+                                     help="The result in your connectivity, or on the icosphere."),
     render: Path = typer.Option(None, "--render", help="Write a before/after PNG here."),
     gt: Path = typer.Option(None, "--gt", help="Ground-truth mesh (same connectivity) for errors + heat map."),
     device: str = typer.Option("cpu", "--device", help="cpu|cuda|cuda:N."),
     report: Path = typer.Option(None, "--report", help="Write timings and statistics as JSON."),
     threads: int = typer.Option(None, "--threads", help="torch CPU threads (default: torch's)."),
     seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
-    transfer: str = typer.Option("guided", "--transfer",
+    transfer: str = typer.Option("guided", "--transfer", **choice("--transfer", TRANSFERS),
                                  help="Back to the original connectivity: guided (your mesh's own normals filtered, "
                                       "steered by the network) | normals (vertex update of the input towards the "
                                       "network's normals) | displacement (the network's displacements)."),
@@ -49,6 +64,7 @@ def denoise_command(
     repair: bool = typer.Option(False, "--repair/--no-repair",
                                 help="If IN is not closed genus 0, run `imd repair` on it first (in memory; "
                                      "--connectivity original then means the repaired mesh's)."),
+    workers: int = typer.Option(1, "--workers", help="Batch: meshes denoised in parallel (processes)."),
 ) -> None:
     """Denoise IN with IMD-Net and write the result in your own connectivity (or on the icosphere).
 
@@ -56,22 +72,29 @@ def denoise_command(
     nothing written): more faces turned over than the noise had turned in IN (+ 1 in 1000), or a vertex moved
     beyond a bound derived from the noise measured on IN (at most a quarter of IN's thinnest extent); an
     extremely anisotropic shape, e.g. a sphere scaled 1000:1:1, is the usual cause. --report has the numbers.
+
+    A batch (`imd denoise a.ply b.ply scans/ -o OUT_DIR`, glob patterns too) writes OUT_DIR/<IN's name> for each
+    input, reports a failed file on stderr and goes on, prints one table at the end and exits 2 if any failed.
     """
+    if _is_batch(inputs, out):
+        return _batch(inputs, out, model=model, r=r, connectivity=connectivity, render=render, gt=gt, device=device,
+                      report=report, threads=threads, seed=seed, transfer=transfer, refine=refine, strength=strength,
+                      sigma_n=sigma_n, sigma_g=sigma_g, sigma_p=sigma_p, normal_iters=normal_iters, repair=repair,
+                      workers=workers)
+    inp = inputs[0]
     from rich.console import Console
 
     console = Console(stderr=True)
-    with user_errors(None if repair else REPAIR_HINT.replace("fix: ", "fix: pass --repair, or ")):
+    with user_errors(None if repair else _HINT):
         import numpy as np
         import torch
 
         from imdnet.checkpoint import load_model
-        from imdnet.denoise import TRANSFERS, load_default_model, run
+        from imdnet.denoise import load_default_model, run
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
 
-        if connectivity not in ("original", "icosphere"):
-            raise ValueError(f"--connectivity must be original or icosphere, got {connectivity!r}")
-        if transfer not in TRANSFERS:
-            raise ValueError(f"--transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
+        if workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
         if refine is not None and refine < 0:
             raise ValueError(f"--refine must be >= 0, got {refine}")
         guided = _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
@@ -216,3 +239,237 @@ def _repair_if_needed(V, F, gt, inp, stages, console):
                   f"({res.hausdorff['hausdorff']:.2e} of the bbox diagonal)",
                   markup=False, highlight=False, soft_wrap=True)
     return res
+
+
+# ---- batch: `imd denoise IN... -o DIR` ----
+
+_GLOB = frozenset("*?[")
+
+
+def _is_batch(inputs: list[Path], out: Path) -> bool:
+    """Several inputs, a folder, a glob pattern that names no file, or ``-o`` an existing folder (or ending in
+    a slash): a batch. One existing (or missing) file with ``-o FILE`` is the single-mesh command of before."""
+    if len(inputs) > 1 or str(out).endswith(("/", "\\")) or Path(out).is_dir():
+        return True
+    one = Path(inputs[0])
+    return one.is_dir() or (not one.exists() and bool(_GLOB & set(str(one))))
+
+
+def _expand(inputs: list[Path], suffixes: tuple[str, ...]) -> list[Path]:
+    """The files of a batch: files as given, the mesh files of a folder (sorted, not recursive), the matches of
+    a glob pattern (sorted); duplicates once. A missing file stays (it fails alone); an empty folder or a
+    pattern that matches nothing is refused."""
+    import glob
+
+    files: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in suffixes)
+            if not found:
+                raise UserError(f"{p}: no mesh files ({', '.join(suffixes)}) in this folder")
+        elif not p.exists() and _GLOB & set(str(p)):
+            found = sorted(Path(q) for q in glob.glob(str(p)) if Path(q).is_file() and Path(q).suffix.lower()
+                           in suffixes)
+            if not found:
+                raise UserError(f"{p}: no mesh file matches this pattern")
+        else:
+            found = [p]
+        files.extend(found)
+    seen: set = set()
+    unique = []
+    for f in files:
+        key = f.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(f)
+    return unique
+
+
+def _reason(e: BaseException, repair: bool) -> str:
+    """One line for a failed file of a batch, worded as :func:`user_errors` words a single input's error."""
+    message = " ".join(str(e).split()) or type(e).__name__
+    if isinstance(e, MemoryError):
+        return "out of memory: the mesh is too large for this machine (decimate it first)"
+    if not isinstance(e, (UserError, ValueError, TypeError, OSError)):  # RuntimeErrors (ParametrizationError ...)
+        message = f"{type(e).__name__}: {message}"
+    if not repair and getattr(e, "test", None) in REPAIRABLE:
+        message += f"; {_HINT}"
+    return message
+
+
+#: a batch worker's model, loaded once per process: {(model file, device): model}
+_MODELS: dict = {}
+
+
+def _batch_job(job: dict) -> dict:
+    """Denoise one file of a batch; returns its row (status "denoised" or "failed" with its reason). Nothing is
+    written for a failed file (the write is atomic: no temporary file is left either)."""
+    import time
+
+    import numpy as np
+    import torch
+
+    from imdnet.checkpoint import load_model
+    from imdnet.denoise import load_default_model, run
+    from sphparam.io import load_mesh, save_mesh
+
+    t0 = time.perf_counter()
+    inp, out = Path(job["input"]), Path(job["output"])
+    row = {"input": str(inp), "output": str(out), "status": "failed", "notes": []}
+    try:
+        if job["threads"]:
+            torch.set_num_threads(job["threads"])
+        key = (job["model"], job["device"])
+        if key not in _MODELS:
+            _MODELS[key] = (load_model(job["model"], job["device"]) if job["model"] else
+                            load_default_model(job["device"]))[0]
+        V, F = load_mesh(inp)
+        n_in = len(V)
+        if job["repair"]:
+            from rich.console import Console
+
+            repaired = _repair_if_needed(V, F, None, inp, Stages(), Console(stderr=True, quiet=True))
+            if repaired is not None:
+                V, F = repaired.V, repaired.F
+                row["notes"].append(f"not a closed genus-0 mesh: repaired first ({len(V)} vertices)")
+        res = run(V, F, _MODELS[key], **job["run"])
+        if job["connectivity"] == "original" and not res.fidelity["ok"]:
+            hint = "" if res.transfer == "guided" else "; the default --transfer guided may do better"
+            raise UserError(f"the denoised mesh is not trustworthy, nothing was written: "
+                            f"{res.fidelity['problem']}{hint}")
+        row["notes"].extend(res.notes)
+        if job["connectivity"] == "original":
+            save_mesh(out, res.vertices, F)
+        else:
+            save_mesh(out, res.icosphere_vertices, res.icosphere_faces)
+        row.update(status="denoised", vertices=int(n_in), r=res.r, transfer=res.transfer,
+                   noise_estimate=None if res.noise_estimate is None else float(res.noise_estimate),
+                   seconds_stages={k: round(v, 4) for k, v in res.seconds.items()})
+        if res.noise_estimate is not None and not np.isfinite(res.noise_estimate):
+            row["noise_estimate"] = None
+    except KeyboardInterrupt:
+        raise
+    except Exception as e:  # noqa: BLE001 - one bad file must not end the batch: it is reported
+        row["reason"] = _reason(e, job["repair"])
+    row["seconds"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, threads, seed, transfer, refine,
+           strength, sigma_n, sigma_g, sigma_p, normal_iters, repair, workers) -> None:
+    """`imd denoise IN... -o DIR`: every option checked and every output named before the first mesh is read."""
+    import os
+
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    console = Console(stderr=True)
+    with user_errors(None if repair else _HINT):
+        from sphparam.io import MESH_SUFFIXES
+
+        if render is not None or gt is not None:
+            raise UserError("--render and --gt take one input: give one IN and -o FILE")
+        if workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
+        if refine is not None and refine < 0:
+            raise ValueError(f"--refine must be >= 0, got {refine}")
+        if r is not None and not 1 <= r <= 8:
+            raise ValueError(f"-r must be in 1..8, got {r}")
+        if threads is not None and threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {threads}")
+        guided = _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
+        check_device(device)
+        if model is not None and not Path(model).is_file():
+            raise UserError(f"--model {model}: model file not found")
+        out = Path(out)
+        if out.suffix.lower() in MESH_SUFFIXES and not out.is_dir():
+            raise UserError(f"-o {out}: a batch writes one mesh per input, give a folder (-o DIR)")
+        files = _expand(inputs, MESH_SUFFIXES)
+        check_output_folder(out, "-o")
+        targets: dict = {}
+        for f in files:
+            name = f.stem + (f.suffix.lower() if f.suffix.lower() in MESH_SUFFIXES else ".ply")
+            target = out / name
+            if target.resolve() in targets:
+                raise UserError(f"{targets[target.resolve()]} and {f} would both be written to {target}: "
+                                "denoise them into different folders")
+            if f.exists() and target.exists() and os.path.samefile(f, target):
+                raise UserError(f"-o {out} holds the input {f}: choose another folder (the input is never "
+                                "overwritten)")
+            targets[target.resolve()] = f
+        if report is not None:
+            check_output_path(files[0], report)
+            if report.resolve() in targets:
+                raise UserError(f"--report {report} is one of the denoised meshes: choose another name")
+        per_worker = threads or (max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None)
+        run_args = {"r": r, "seed": seed, "device": device, "transfer": transfer, "refine": refine, **guided}
+        jobs = [{"input": str(f), "output": str(out / t.name), "model": str(model) if model else None,
+                 "device": device, "threads": per_worker, "repair": repair, "connectivity": connectivity,
+                 "run": run_args} for t, f in targets.items()]
+        rows: list = []
+
+        def done(row):
+            rows.append(row)
+            k, name = len(rows), Path(row["input"]).name
+            if row["status"] == "failed":
+                line = f"[{k}/{len(jobs)}] FAILED {name}: {row['reason']}"
+            else:
+                line = f"[{k}/{len(jobs)}] denoised {name} → {row['output']} ({row['seconds']:.1f} s)"
+            console.print(line, highlight=False, markup=False, soft_wrap=True)
+            for note in row["notes"]:
+                console.print(f"note: {name}: {note}", highlight=False, markup=False, soft_wrap=True)
+
+        with removing_new_folder(out):
+            out.mkdir(parents=True, exist_ok=True)
+            if workers == 1 or len(jobs) == 1:
+                for job in jobs:
+                    done(_batch_job(job))
+            else:
+                _parallel(jobs, workers, done)
+            if report is not None:
+                write_json_atomic(report, {"output": str(out), "files": rows})
+    order = {str(f): k for k, f in enumerate(files)}
+    rows.sort(key=lambda x: order.get(x["input"], 0))
+    table = Table(title=f"imd denoise → {out}")
+    for c in ("mesh", "status", "vertices", "noise b", "seconds", "output / reason"):
+        table.add_column(c)
+    for row in rows:
+        ok = row["status"] == "denoised"
+        b = row.get("noise_estimate")
+        table.add_row(escape(Path(row["input"]).name), row["status"], str(row.get("vertices", "")),
+                      f"{b:.3f}" if ok and b is not None else "", f"{row['seconds']:.1f}",
+                      escape(row["output"] if ok else row["reason"]))
+    stdout = Console()
+    stdout.print(table)
+    n_failed = sum(x["status"] == "failed" for x in rows)
+    stdout.print(f"{len(rows) - n_failed} denoised, {n_failed} failed", highlight=False)
+    if n_failed:
+        first = next(x for x in rows if x["status"] == "failed")
+        fail(f"{n_failed} of {len(rows)} meshes failed (nothing written for them); first: "
+             f"{Path(first['input']).name}: {first['reason']}")
+
+
+def _parallel(jobs: list, workers: int, done) -> None:
+    """Run :func:`_batch_job` in ``workers`` spawned processes; ``done(row)`` as each finishes (as `imd bench`)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                             initializer=worker_signals) as pool:
+        futures = {pool.submit(_batch_job, j): j for j in jobs}
+        try:
+            for fut in as_completed(futures):
+                try:
+                    row = fut.result()
+                except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
+                    j = futures[fut]
+                    row = {"input": j["input"], "output": j["output"], "status": "failed", "notes": [],
+                           "reason": f"worker crashed: {type(e).__name__}: {e}", "seconds": 0.0}
+                done(row)
+        except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
+            pool.shutdown(wait=False, cancel_futures=True)
+            for child in multiprocessing.active_children():
+                child.terminate()  # worker_signals: ends at once, leaving no temporary file
+            raise

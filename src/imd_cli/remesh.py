@@ -6,17 +6,28 @@ from pathlib import Path
 
 import typer
 
-from ._common import Stages, check_distinct_outputs, check_output_path, progress_bar, user_errors, write_json_atomic
+from ._common import (
+    Stages,
+    check_distinct_outputs,
+    check_output_path,
+    choice,
+    progress_bar,
+    user_errors,
+    write_json_atomic,
+)
+
+#: sphparam.METHODS and sphparam.remesh.RULES (kept here so that --help imports neither)
+METHODS = ("isometric", "conformal", "authalic", "dirichlet")
+RULES = ("paper", "barycentric")
 
 
 def remesh_command(
     inp: Path = typer.Argument(..., metavar="IN", help="Input mesh (OBJ, PLY, STL or OFF)."),
     out: Path = typer.Option(
         ..., "-o", "--output", help="Output mesh (binary PLY unless its extension says otherwise)."),
-    r: int = typer.Option(6, "-r", help="Icosphere level: 10·4^r+2 vertices (the paper uses 6)."),
-    method: str = typer.Option("isometric", "--method",
-                               help="Parametrization: isometric|dirichlet|conformal|authalic."),
-    rule: str = typer.Option("paper", "--rule", help="Cell sampling rule: paper|barycentric."),
+    r: int = typer.Option(6, "-r", "--level", help="Icosphere level: 10·4^r+2 vertices (the paper uses 6)."),
+    method: str = typer.Option("isometric", "--method", **choice("--method", METHODS), help="Parametrization."),
+    rule: str = typer.Option("paper", "--rule", **choice("--rule", RULES), help="Cell sampling rule."),
     report: Path = typer.Option(None, "--report", help="Also write the statistics as JSON here."),
     seed: int = typer.Option(0, "--seed", help="Seed of the parametrization (deterministic)."),
 ) -> None:
@@ -29,12 +40,8 @@ def remesh_command(
         import sphparam
         from sphparam.hausdorff import hausdorff
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
-        from sphparam.remesh import RULES, remesh
+        from sphparam.remesh import remesh
 
-        if method not in sphparam.METHODS:
-            raise ValueError(f"--method must be one of {', '.join(sphparam.METHODS)}, got {method!r}")
-        if rule not in RULES:
-            raise ValueError(f"--rule must be one of {', '.join(RULES)}, got {rule!r}")
         if not 1 <= r <= 8:
             raise ValueError(f"-r must be in 1..8, got {r}")
         check_output_path(inp, out, MESH_SUFFIXES)

@@ -8,7 +8,14 @@ from pathlib import Path
 
 import typer
 
-from ._common import UserError, check_device, check_output_folder, removing_new_folder, user_errors
+from ._common import UserError, check_device, check_output_folder, choice, removing_new_folder, user_errors
+
+#: imdnet.models.ARCHS / FEATURES and imdnet.training.LOSS_WEIGHTINGS (kept here so that --help imports no torch)
+ARCHS = ("cunet", "unet", "ae", "convnet")
+FEATURES = ("positions", "laplacian")
+LOSS_WEIGHTINGS = ("none", "relative", "sqrt")
+PARAM_SOURCES = ("clean", "noisy")
+SPLITS = ("val", "train", "all")
 
 
 def _levels(text: str) -> tuple[float, ...]:
@@ -37,10 +44,10 @@ def _check_numbers(**options) -> None:
 def train_command(
     data: Path = typer.Argument(..., help="Dataset folder from `imd dataset build`."),
     out: Path = typer.Option(..., "-o", "--out", help="Run folder: checkpoints (last/), best.safetensors."),
-    r: int = typer.Option(6, "-r", help="Icosphere level of the training samples."),
+    r: int = typer.Option(6, "-r", "--level", help="Icosphere level of the training samples."),
     widths: str = typer.Option("28,44,71,114", "--widths", help="Regular features per level."),
-    arch: str = typer.Option("cunet", "--arch", help="cunet|unet|ae|convnet."),
-    features: str = typer.Option("positions", "--features",
+    arch: str = typer.Option("cunet", "--arch", **choice("--arch", ARCHS), help="Architecture."),
+    features: str = typer.Option("positions", "--features", **choice("--features", FEATURES),
                                  help="positions (paper) | laplacian (positions + their umbrella Laplacian)."),
     epochs: int = typer.Option(48, "--epochs"),
     batch_size: int = typer.Option(8, "--batch-size"),
@@ -48,7 +55,7 @@ def train_command(
     alpha: float = typer.Option(10.0, "--alpha", help="Weight of the curvature loss."),
     normal_weight: float = typer.Option(0.0, "--normal-weight", help="Weight β of an extra face-normal loss "
                                         "(≈ mean normal angle in radians; 0: the paper's loss)."),
-    loss_weighting: str = typer.Option("none", "--loss-weighting",
+    loss_weighting: str = typer.Option("none", "--loss-weighting", **choice("--loss-weighting", LOSS_WEIGHTINGS),
                                        help="none (paper) | relative (each sample's loss / its noisy input's) | "
                                             "sqrt (/ the square root of it)."),
     noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Noise levels b (σ = b · mean edge length)."),
@@ -58,7 +65,7 @@ def train_command(
     amp: bool = typer.Option(False, "--amp/--no-amp", help="Mixed precision (CUDA only)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last."),
     max_steps: int = typer.Option(0, "--max-steps-per-epoch", help="Cap the steps per epoch (0: all)."),
-    param_source: str = typer.Option("clean", "--param-source",
+    param_source: str = typer.Option("clean", "--param-source", **choice("--param-source", PARAM_SOURCES),
                                      help="clean: the stored map; noisy: parametrize every noisy sample (paper)."),
     val_shapes: str = typer.Option("", "--val-shapes", help="Comma-separated validation shapes (default: a hash "
                                    "split of the names, 20 %)."),
@@ -74,7 +81,6 @@ def train_command(
 
     console = Console(stderr=True)  # progress; the result line goes to stdout
     with user_errors():
-        from imdnet.models import ARCHS
         from imdnet.training import TrainConfig, train
 
         # every option is checked before anything is read or made: a refused run leaves no folder behind
@@ -90,10 +96,6 @@ def train_command(
             raise ValueError(f"--widths must be comma-separated integers, got {widths!r}") from None
         if min(w) < 1:
             raise UserError(f"--widths must be positive integers, got {widths!r}")
-        if arch not in ARCHS:
-            raise UserError(f"--arch must be one of {', '.join(ARCHS)}, got {arch!r}")
-        if param_source not in ("clean", "noisy"):
-            raise ValueError(f"--param-source must be clean or noisy, got {param_source!r}")
         if out.exists() and not out.is_dir():
             raise UserError(f"-o {out} is a file, expected a run folder (a new one, or a run's to --resume)")
         check_output_folder(out, "-o")
@@ -143,7 +145,8 @@ def eval_command(
     noise: str = typer.Option("0.1,0.2,0.5", "--noise"),
     samples_per_shape: int = typer.Option(3, "--samples-per-shape"),
     seed: int = typer.Option(12345, "--seed"),
-    split: str = typer.Option("val", "--split", help="val|train|all: shapes of the model's split, or every shape."),
+    split: str = typer.Option("val", "--split", **choice("--split", SPLITS),
+                              help="Shapes of the model's split, or every shape."),
 ) -> None:
     """Print E_θ / E_D per noise level on a dataset (remeshing domain)."""
     import json
