@@ -171,3 +171,73 @@ def test_surface_normals_are_the_clean_faces_at_corresponding_points(noisy_blob)
 
     aliasing, noisy_err = mean_angle(res.icosphere_of(V)), mean_angle(res.icosphere_of(noisy))
     assert aliasing < 0.5 * noisy_err, (aliasing, noisy_err)
+
+
+# ---- issue 20, Python API: a trimesh.Trimesh in and out, model= as a path, from_pretrained ----
+
+
+@pytest.fixture(scope="module")
+def tiny_model_file(tmp_path_factory):
+    from imdnet.checkpoint import save_model
+
+    path = tmp_path_factory.mktemp("model") / "tiny.safetensors"
+    save_model(path, IMDNet(r=2, widths=(2, 2)), {"note": "untrained"})
+    return path
+
+
+def test_denoise_takes_a_trimesh_and_returns_one(tiny_model_file):
+    """`imdnet.denoise(trimesh.Trimesh(...))` (imdnet.denoise is this function): a mesh in, a mesh out, the same
+    numbers as (V, F) in."""
+    import trimesh
+
+    V, F = blob(1)
+    mesh = trimesh.Trimesh(V, F, process=False)
+    out = denoise(mesh, model=tiny_model_file)
+    assert isinstance(out, trimesh.Trimesh) and np.array_equal(out.faces, F)
+    np.testing.assert_array_equal(out.vertices, denoise(V, F, model=tiny_model_file))
+    np.testing.assert_array_equal(denoise(mesh, tiny_model_file).vertices, out.vertices)  # model passed second
+    ico = denoise_icosphere(mesh, model=tiny_model_file)
+    assert isinstance(ico, trimesh.Trimesh) and ico.faces.shape == icosphere.icosphere(2)[1].shape
+
+
+def test_model_is_a_path_or_a_loaded_model(tiny_model_file):
+    """`imdnet.denoise(V, F, model="path")` (str or Path) is the same as the model loaded first."""
+    from imdnet.denoise import from_pretrained
+
+    V, F = blob(2)
+    loaded = from_pretrained(tiny_model_file)
+    expected = denoise(V, F, model=loaded)
+    np.testing.assert_array_equal(denoise(V, F, model=str(tiny_model_file)), expected)
+    np.testing.assert_array_equal(denoise(V, F, model=tiny_model_file), expected)
+    res = run(V, F, str(tiny_model_file))
+    assert res.to_trimesh().vertices.shape == V.shape and res.to_trimesh("icosphere").vertices.shape == (162, 3)
+
+
+def test_from_pretrained_carries_its_metadata(tiny_model_file):
+    from imdnet.denoise import DEFAULT_MODEL, from_pretrained, load_default_model
+
+    model = from_pretrained(tiny_model_file)
+    assert isinstance(model, IMDNet) and not model.training
+    assert model.info == {"note": "untrained"} and model.source == tiny_model_file
+    default = from_pretrained(None)
+    assert default.source == DEFAULT_MODEL and isinstance(default.info, dict)
+    again, info = load_default_model()  # the former loader: the same model and metadata, as a pair
+    assert info == default.info and again.config() == default.config()
+    other = from_pretrained(None, r=default.r + 1)
+    assert other.r == default.r + 1 and other.info["r_trained"] == default.r
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda V, F, m: denoise(V, model=m), TypeError, "F is missing"),
+    (lambda V, F, m: denoise(V, F, model=3), TypeError, "model must be None, a model file"),
+    (lambda V, F, m: denoise(V, F, model="missing.safetensors"), ValueError, "missing.safetensors"),
+    (lambda V, F, m: run(V, F, m).to_trimesh("dual"), ValueError, "connectivity must be"),
+])
+def test_api_input_checks(tiny_model_file, call, error, match):
+    from imdnet.denoise import from_pretrained
+
+    V, F = blob(0)
+    with pytest.raises(error, match=match):
+        call(V, F, tiny_model_file)
+    with pytest.raises(TypeError, match="path must be a model file"):
+        from_pretrained(3)

@@ -7,7 +7,7 @@ Examples
 925580
 """
 
-from imdnet.denoise import DEFAULT_MODEL, denoise, denoise_icosphere, load_default_model
+from imdnet.denoise import DEFAULT_MODEL, denoise, denoise_icosphere, from_pretrained, load_default_model
 from imdnet.losses import curvature_loss, edge_mean_curvature, edge_topology, position_loss, total_loss
 from imdnet.metrics import angular_error, distance_error
 from imdnet.models import IMDNet
@@ -26,6 +26,7 @@ __all__ = [
     "distance_error",
     "edge_mean_curvature",
     "edge_topology",
+    "from_pretrained",
     "gaussian_normal_noise",
     "impulsive_noise",
     "load_default_model",

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "load_default_model", "run",
-           "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
+__all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "from_pretrained", "load_default_model",
+           "run", "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
 
 #: The shipped default model (see packages/imdnet/MODEL_CARD.md).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetensors"
@@ -24,13 +24,105 @@ TRANSFERS = ("guided", "normals", "displacement")
 DEFAULT_REFINE = {"guided": 20, "normals": 3, "displacement": 10}
 
 
-def load_default_model(device="cpu", r: int | None = None):
-    """The embedded default model (optionally re-instantiated at another level ``r``)."""
+def from_pretrained(path=None, device="cpu", r: int | None = None):
+    """Load a model file, or the shipped default model, with its metadata as ``model.info``.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A model file written by :func:`imdnet.checkpoint.save_model` (or a checkpoint folder); None: the shipped
+        default model (:data:`DEFAULT_MODEL`, described in MODEL_CARD.md).
+    device : str
+        ``"cpu"`` or ``"cuda"``.
+    r : int, optional
+        Re-instantiate the same weights at another icosphere level (the convolutions' weights do not depend on
+        r); ``model.info["r_trained"]`` then names the level it was trained at.
+
+    Returns
+    -------
+    model : IMDNet
+        In eval mode on ``device``; ``model.info`` is the dict stored with the weights (training data, epochs,
+        metrics ...) and ``model.source`` the file it came from.
+
+    Raises
+    ------
+    ModelFileError
+        Missing, truncated or tampered file, or weights that do not fit the stored config.
+
+    Examples
+    --------
+    >>> import imdnet
+    >>> model = imdnet.from_pretrained()          # the shipped default
+    >>> model.r, isinstance(model.info, dict)
+    (6, True)
+    """
     from imdnet.checkpoint import ModelFileError, load_model
 
-    if not DEFAULT_MODEL.is_file():
-        raise ModelFileError(f"the default model {DEFAULT_MODEL} is missing from this installation")
-    return _at_level(*load_model(DEFAULT_MODEL, device), r)
+    if path is None:
+        if not DEFAULT_MODEL.is_file():
+            raise ModelFileError(f"the default model {DEFAULT_MODEL} is missing from this installation")
+        path = DEFAULT_MODEL
+    if not isinstance(path, (str, Path)):
+        raise TypeError(f"path must be a model file (str or Path) or None, got {type(path).__name__}")
+    model, info = _at_level(*load_model(path, device), r)
+    model.info, model.source = info, Path(path)
+    return model
+
+
+def load_default_model(device="cpu", r: int | None = None):
+    """The shipped default model and its metadata, as a pair: ``(from_pretrained(None), its .info)``.
+
+    Kept for the code that unpacks ``model, info = load_default_model()``; :func:`from_pretrained` is the
+    loader to use (any model file, or None for this one; the metadata is ``model.info``).
+
+    Returns
+    -------
+    model : IMDNet
+    info : dict
+        ``model.info``.
+
+    Examples
+    --------
+    >>> model, info = load_default_model()
+    >>> info is model.info
+    True
+    """
+    model = from_pretrained(None, device, r)
+    return model, model.info
+
+
+def _model(model, device, r):
+    """``run``'s ``model=``: None (the shipped model), a model file (str / Path) or a loaded model."""
+    if model is None:
+        return load_default_model(device, r)[0]
+    if isinstance(model, (str, Path)):
+        return from_pretrained(model, device, r)
+    if not isinstance(model, torch.nn.Module):
+        raise TypeError(f"model must be None, a model file (str or Path) or a loaded IMDNet, got "
+                        f"{type(model).__name__}")
+    return _at_level(model, {}, r)[0]
+
+
+def _mesh(V, F, model):
+    """``(V, F)`` or a mesh object with ``.vertices`` and ``.faces`` (a ``trimesh.Trimesh``): the arrays, the model
+    (``denoise(mesh, model)`` passes the model second) and whether a mesh object was given."""
+    if hasattr(V, "vertices") and hasattr(V, "faces"):
+        if F is not None:
+            if model is not None:
+                raise TypeError("give a mesh object and model=, or V and F: got a mesh, F and model")
+            model = F  # denoise(mesh, model)
+        return np.asarray(V.vertices, dtype=np.float64), np.asarray(V.faces), model, True
+    if F is None:
+        raise TypeError(f"F is missing: give V and F, or a mesh with .vertices and .faces (trimesh.Trimesh); "
+                        f"got V of type {type(V).__name__}")
+    return V, F, model, False
+
+
+def _trimesh(V, F):
+    import trimesh
+
+    return trimesh.Trimesh(vertices=np.asarray(V, dtype=np.float64), faces=np.asarray(F, dtype=np.int64),
+                           process=False)
 
 
 def _at_level(model, info, r):
@@ -111,6 +203,29 @@ class DenoiseResult:
     filter: dict | None = None
     fidelity: dict | None = None
 
+    def to_trimesh(self, connectivity: str = "original"):
+        """The result as a ``trimesh.Trimesh`` (not processed: vertices and faces exactly as here).
+
+        Parameters
+        ----------
+        connectivity : {"original", "icosphere"}
+            ``vertices`` with the user's ``faces``, or the network's output on the icosphere.
+
+        Examples
+        --------
+        >>> import icosphere
+        >>> from imdnet.denoise import run
+        >>> V, F = icosphere.icosphere(3)
+        >>> res = run(V * 1.5, F, r=4)
+        >>> res.to_trimesh().vertices.shape, res.to_trimesh("icosphere").faces.shape
+        ((642, 3), (5120, 3))
+        """
+        if connectivity == "original":
+            return _trimesh(self.vertices, self.faces)
+        if connectivity == "icosphere":
+            return _trimesh(self.icosphere_vertices, self.icosphere_faces)
+        raise ValueError(f"connectivity must be 'original' or 'icosphere', got {connectivity!r}")
+
     def _validated(self, V_other) -> np.ndarray:
         """Other positions of the user's vertices, (n, 3), in the validated input's indexing, (n', 3)."""
         V_other = np.asarray(V_other, dtype=np.float64)
@@ -167,7 +282,7 @@ def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations:
                          iterations, movable)
 
 
-def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "guided",
+def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "guided",
         refine: int | None = None, strength="auto", sigma_n: float | None = None, sigma_g: float | None = None,
         sigma_p: float | None = None, normal_iters: int | None = None, progress=None,
         parametrization: np.ndarray | None = None) -> DenoiseResult:
@@ -208,11 +323,12 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
 
     Parameters
     ----------
-    V : (n, 3) float array
+    V : (n, 3) float array, or a mesh with ``.vertices`` and ``.faces`` (``trimesh.Trimesh``)
     F : (m, 3) int array
-        A closed genus-0 triangle mesh (validated here; an inward orientation is fixed).
-    model : IMDNet, optional
-        Defaults to the shipped model.
+        A closed genus-0 triangle mesh (validated here; an inward orientation is fixed). Omitted when ``V`` is
+        a mesh (then ``run(mesh, model)`` passes the model second).
+    model : IMDNet, str or Path, optional
+        A loaded model or a model file (:func:`from_pretrained`); defaults to the shipped model.
     r : int, optional
         Run the model at another icosphere level than the one it was trained at.
     seed : int
@@ -240,6 +356,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     import sphparam
     from sphparam.remesh import remesh
 
+    V, F, model, _ = _mesh(V, F, model)
     if transfer not in TRANSFERS:
         raise ValueError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
     refine = DEFAULT_REFINE[transfer] if refine is None else refine
@@ -255,11 +372,7 @@ def run(V, F, model=None, *, r: int | None = None, seed: int = 0, device="cpu", 
     Vc, Fc, fixes = sphparam.validate_mesh(V_in, F_in, orient=True)
     if fixes.get("flipped"):
         notes.append("the mesh was oriented inwards; it was processed with flipped faces")
-    if model is None:
-        model, _ = load_default_model(device, r)
-    else:
-        model, _ = _at_level(model, {}, r)
-    model = model.to(device).eval()
+    model = _model(model, device, r).to(device).eval()
     times["validate"] = time.perf_counter() - t
     report("validate", 1.0)
     t = time.perf_counter()
@@ -389,20 +502,51 @@ def _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters
     return {"strength": strength, "overrides": overrides}
 
 
-def denoise(V, F, model=None, **kwargs) -> np.ndarray:
+def denoise(V, F=None, model=None, **kwargs):
     """Denoise a closed genus-0 mesh and return its vertices in the user's own connectivity.
 
-    See :func:`run` for the pipeline and the keyword arguments.
+    See :func:`run` for the pipeline and the keyword arguments (:func:`run` returns everything, with
+    ``DenoiseResult.to_trimesh()``).
+
+    Parameters
+    ----------
+    V : (n, 3) float array, or a mesh with ``.vertices`` and ``.faces`` (``trimesh.Trimesh``)
+    F : (m, 3) int array
+        Omitted when ``V`` is a mesh.
+    model : IMDNet, str or Path, optional
+        A loaded model or a model file; defaults to the shipped model.
 
     Returns
     -------
-    V_out : (n, 3) float64 array
-        Same indexing as ``V``; use with the same ``F``.
+    V_out : (n, 3) float64 array, or a trimesh.Trimesh when a mesh was given
+        Same indexing as ``V``; use with the same ``F`` (the mesh: a new one with the same faces).
+
+    Examples
+    --------
+    >>> import icosphere, trimesh
+    >>> from imdnet.denoise import denoise      # also imdnet.denoise
+    >>> V, F = icosphere.icosphere(3)
+    >>> denoise(V * 2.0, F, r=4).shape
+    (642, 3)
+    >>> denoise(trimesh.Trimesh(V * 2.0, F), r=4).faces.shape
+    (1280, 3)
     """
-    return run(V, F, model, **kwargs).vertices
-
-
-def denoise_icosphere(V, F, model=None, **kwargs) -> tuple[np.ndarray, np.ndarray]:
-    """Denoise and return the network's output mesh on the icosphere ``I_r`` ``(V_ico, F_ico)``."""
+    V, F, model, is_mesh = _mesh(V, F, model)
     res = run(V, F, model, **kwargs)
-    return res.icosphere_vertices, res.icosphere_faces
+    return res.to_trimesh() if is_mesh else res.vertices
+
+
+def denoise_icosphere(V, F=None, model=None, **kwargs):
+    """Denoise and return the network's output mesh on the icosphere ``I_r``: ``(V_ico, F_ico)``, or a
+    ``trimesh.Trimesh`` when a mesh was given (``V``, ``F`` and ``model`` as in :func:`denoise`).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(3)
+    >>> [a.shape for a in denoise_icosphere(V, F, r=4)]
+    [(2562, 3), (5120, 3)]
+    """
+    V, F, model, is_mesh = _mesh(V, F, model)
+    res = run(V, F, model, **kwargs)
+    return res.to_trimesh("icosphere") if is_mesh else (res.icosphere_vertices, res.icosphere_faces)
