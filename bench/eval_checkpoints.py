@@ -6,6 +6,8 @@ validation parts of `imd dataset cad`'s `split.json`), at every noise level b (t
 `imdnet.benchmark.noisy_copy`, seed 0; meshes normalised to a bbox diagonal of 1):
   field       E_θ of the network's icosphere output against the *clean surface* at the corresponding points
               (`DenoiseResult.surface_normals_of`; "field noisy": the noisy remeshing's, what the network got);
+  aliasing    the same measure for the *clean* mesh pushed through the same remesh operator: the floor of the
+              field at this level (what the icosphere cannot represent of the surface);
   imd E_θ     `imdnet.denoise.run` with its defaults (guided transfer) in the user's connectivity, and its E_D.
 The spherical maps of the noisy copies are shared by every model (cached with --cache), so only the network and
 the transfer run per model. Prints the mean per (model, group, b), then one line per model with the mean over
@@ -101,6 +103,7 @@ def main():
             mine.append({"model": path, "group": group, "b": b, "mesh": name,
                          "field_noisy": surface_angle(res.remeshed, res.icosphere_faces, gt),
                          "field": surface_angle(res.icosphere_vertices, res.icosphere_faces, gt),
+                         "aliasing": surface_angle(res.icosphere_of(V), res.icosphere_faces, gt),
                          "imd": float(angular_error(res.vertices, V, F)),
                          "E_D": float(distance_error(res.vertices, V)),
                          "noisy": float(angular_error(noisy, V, F))})
@@ -110,8 +113,8 @@ def main():
             kept.write_text(json.dumps(mine))
         print(f"done {path} at r={model.r} (steps {info.get('steps', '?')}, epoch {info.get('epoch', '?')})",
               flush=True)
-    print("\n| model | group | b | meshes | E_θ noisy | field noisy | field | imd E_θ | imd E_D |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n| model | group | b | meshes | E_θ noisy | field noisy | field | aliasing | imd E_θ | imd E_D |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     means = {}
     for path in args.models:
         for group in ("shared", "real cad"):
@@ -119,10 +122,12 @@ def main():
                 sel = [r for r in rows if r["model"] == path and r["group"] == group and r["b"] == b]
                 if not sel:
                     continue
-                m = {k: float(np.mean([r[k] for r in sel])) for k in ("noisy", "field_noisy", "field", "imd", "E_D")}
+                m = {k: float(np.mean([r.get(k, np.nan) for r in sel]))
+                     for k in ("noisy", "field_noisy", "field", "aliasing", "imd", "E_D")}
                 means[path, group, b] = m
                 print(f"| {label(path)} | {group} | {b:g} | {len(sel)} | {m['noisy']:.2f} | "
-                      f"{m['field_noisy']:.2f} | {m['field']:.2f} | {m['imd']:.2f} | {m['E_D']:.2e} |")
+                      f"{m['field_noisy']:.2f} | {m['field']:.2f} | {m['aliasing']:.2f} | {m['imd']:.2f} | "
+                      f"{m['E_D']:.2e} |")
     print("\n| model | field / first's | imd E_θ / first's | imd E_D / first's | field ≥ 30 % below first's, "
           "every cell |\n|---|---|---|---|---|")
     first = args.models[0]
