@@ -105,7 +105,7 @@ def _guidance_normals(N: np.ndarray, areas: np.ndarray, patches: _Patches) -> np
 @nb.njit(cache=True)
 def _guidance_kernel(indptr, indices, eptr, eidx, N, areas, eps):
     m = len(indptr) - 1
-    H = np.empty(m)
+    H = np.zeros(m)
     mean = np.zeros((m, 3))
     for k in range(m):
         s, e = indptr[k], indptr[k + 1]
@@ -144,7 +144,7 @@ def _guidance_kernel(indptr, indices, eptr, eidx, N, areas, eps):
         norm = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         if norm > 0.0:
             mean[k, 0], mean[k, 1], mean[k, 2] = s0 / norm, s1 / norm, s2 / norm
-    out = np.empty((m, 3))
+    out = np.zeros((m, 3))
     for i in range(m):
         best, kbest = np.inf, i
         for p in range(indptr[i], indptr[i + 1]):  # sorted: the first of equal H has the smallest index
