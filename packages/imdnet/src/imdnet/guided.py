@@ -409,15 +409,15 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
             break
         areas = 0.5 * doublearea(Y, F)
         fixed = areas[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2) * guidance
-        P = np.zeros((1, 3))  # patch guidance normals (unused while inv_p2 = 0)
-        inv_p2 = 0.0 if patches is None else 1.0 / sigma_p**2
+        weights = fixed
         for t in range(normal_iters):
             width = sigma_n if sigma_n == np.inf else max(floor, sigma_n * decay**t)
             if patches is not None and t % PATCH_EVERY == 0:
-                P = _guidance_normals(N, areas, patches)
-            N = _normal_step(ring.indptr, cols, fixed, N, 0.0 if width == np.inf else 1.0 / width**2, P, inv_p2)
+                weights = _patch_weights(ring.indptr, cols, fixed, _guidance_normals(N, areas, patches),
+                                         1.0 / sigma_p**2)
+            N = _normal_step(ring.indptr, cols, weights, N, 0.0 if width == np.inf else 1.0 / width**2)
             done += 1
-            if noise is not None and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
+            if noise is not None and stop != np.inf and t + 1 in CHECKPOINTS and t + 1 < normal_iters:
                 Z = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
                 ratio = residual(Z)
                 if ratio >= stop:
@@ -429,11 +429,22 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
 
 
 @nb.njit(cache=True)
-def _normal_step(indptr, cols, fixed, N, inv_width2, P, inv_p2):
-    """One normal iteration: ``n_i <- normalize(sum_j fixed_ij exp((n_i·n_j - 1) / width²)
-    exp(-|p_i - p_j|² / 2 σ_p²) n_j)`` over the CSR pattern ``(indptr, cols)`` (the first factor is
-    ``exp(-|n_i - n_j|² / 2 width²)`` for unit normals; ``inv_width2 = 0`` / ``inv_p2 = 1 / σ_p² = 0`` drop a
-    term); a face whose sum vanishes keeps its normal."""
+def _patch_weights(indptr, cols, fixed, P, inv_p2):
+    """``fixed_ij · exp(-|p_i - p_j|² / 2 σ_p²)`` over the CSR pattern ``(indptr, cols)``, ``inv_p2 = 1 / σ_p²``."""
+    out = np.zeros_like(fixed)
+    for i in range(len(indptr) - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = cols[p]
+            d0, d1, d2 = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1], P[i, 2] - P[j, 2]
+            out[p] = fixed[p] * math.exp(-0.5 * (d0 * d0 + d1 * d1 + d2 * d2) * inv_p2)
+    return out
+
+
+@nb.njit(cache=True)
+def _normal_step(indptr, cols, fixed, N, inv_width2):
+    """One normal iteration: ``n_i <- normalize(sum_j fixed_ij exp((n_i·n_j - 1) / width²) n_j)`` over the CSR
+    pattern ``(indptr, cols)`` (``exp(-|n_i - n_j|² / 2 width²)`` for unit normals; ``inv_width2 = 0`` drops
+    the term); a face whose sum vanishes keeps its normal."""
     out = np.empty_like(N)
     for i in range(len(indptr) - 1):
         a0, a1, a2 = N[i, 0], N[i, 1], N[i, 2]
@@ -444,9 +455,6 @@ def _normal_step(indptr, cols, fixed, N, inv_width2, P, inv_p2):
             w = fixed[p]
             if inv_width2 != 0.0:
                 w *= math.exp((a0 * b0 + a1 * b1 + a2 * b2 - 1.0) * inv_width2)
-            if inv_p2 != 0.0:
-                d0, d1, d2 = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1], P[i, 2] - P[j, 2]
-                w *= math.exp(-0.5 * (d0 * d0 + d1 * d1 + d2 * d2) * inv_p2)
             s0 += w * b0
             s1 += w * b1
             s2 += w * b2
