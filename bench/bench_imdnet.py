@@ -63,7 +63,7 @@ def denoise_run(mesh: str, r: int | None) -> None:
     t = time.perf_counter()
     res = run(V, F, model, progress=lambda stage, frac: rss.__setitem__(stage.split(" ")[0], _rss_mb()))
     total = time.perf_counter() - t
-    parts = " ".join(f"{k} {v:.2f}s/{rss.get(k, float('nan')):.0f}MB" for k, v in res.seconds.items())
+    parts = " ".join(f"{k} {v:.2f}s" + (f"/{rss[k]:.0f}MB" if k in rss else "") for k, v in res.seconds.items())
     filt = f"{res.filter['seconds']:.2f}" if res.filter else "-"
     print(f"| {Path(mesh).stem} | {len(V)} | {res.r} | {total:.2f} | {parts} | {filt} | {_rss_mb():.0f} |",
           flush=True)
