@@ -29,32 +29,13 @@ from pathlib import Path
 import numpy as np
 from _noisy import noisy_map
 from eval_denoise import surface_angle
-from eval_guided import SHARED, normalised
+from eval_guided import normalised, shapes
 
 from imdnet.benchmark import noisy_copy
 from imdnet.checkpoint import load_model
 from imdnet.denoise import _at_level, run
 from imdnet.metrics import angular_error, distance_error
 from sphparam import validate_mesh
-from sphparam.io import load_mesh
-
-
-def shapes(names: set, real_cad: str, max_parts: int) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
-    """(group, name, V, F) of the validation scans among ``names`` and the real CAD validation parts."""
-    out = []
-    if (SHARED / "manifest.json").exists():
-        for e in json.loads((SHARED / "manifest.json").read_text()):
-            if e["name"] in names:
-                out.append(("shared", e["name"], *load_mesh(SHARED / e["file"])))
-    if real_cad:
-        root = Path(real_cad)
-        split = json.loads((root / "split.json").read_text())
-        parts = [p for p in split["parts"] if p["name"] in split["val"]]
-        for part in parts[: max_parts or None]:
-            files = [f for f in part["files"] if f and (root / f).exists()]
-            if files:
-                out.append(("real cad", Path(part["name"]).stem, *load_mesh(root / files[0])))
-    return out
 
 
 def label(path: str) -> str:
@@ -78,9 +59,12 @@ def main():
     levels = [float(x) for x in args.levels.split(",")]
     cache = Path(args.cache) if args.cache else None
     models = [_at_level(*load_model(m), args.r or None) for m in args.models]
-    names = set(args.shapes.split(",")) if args.shapes else set(models[0][1].get("val_shapes", []))
+    # the validation shapes of eval_guided.py, without its procedural parts
+    found = shapes(argparse.Namespace(shapes=args.shapes, cad=0, cache=args.cache, cad_vertices=15000,
+                                      real_cad=args.real_cad), models[0][1])
+    real = [x for x in found if x[0] == "real cad"]
     cases = []
-    for group, name, V, F in shapes(names, args.real_cad, args.max_parts):
+    for group, name, V, F in [x for x in found if x[0] != "real cad"] + real[: args.max_parts or None]:
         V, F, _ = validate_mesh(V, F, orient=True)
         V = normalised(V)
         for b in levels:

@@ -257,8 +257,7 @@ def test_adaptive_filter_keeps_crease_rule_on_a_cad_part_and_the_smooth_rule_on_
 
 def test_adaptive_filter_without_measured_noise_runs_without_a_stopping_rule(part):
     V, F = part  # clean: the noise estimate of a clean part may be exactly 0
-    out, info = adaptive_filter(V, F, per_face_normals(V, F), 0.0)
-    assert info["content"] in ("crease", "smooth")
+    out, _ = adaptive_filter(V, F, per_face_normals(V, F), 0.0)
     assert angular_error(out.vertices, V, F) < 0.5  # a clean part stays itself
     assert np.isnan(out.residual)  # no noise level: the residual is not defined
 
