@@ -13,7 +13,7 @@ noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), 
   input), paper's protocol.
   no net: the original-connectivity output of the same pipeline with the identity instead of the network (the
   normals of the noisy remeshing itself): what resampling and the vertex update do without the network.
-Prints one row per (mesh, b) and the mean per b. Used for the MODEL_CARD.md table.
+Prints one row per (mesh, b) and the mean per b. Used for the first release's model choice (docs/experiments.md).
 
 Usage: python bench/eval_denoise.py [--model M] [-r R] [--levels 0.1,0.2,0.5] [--seed 0] [--max-vertices 60000]
                                     [--transfer normals|displacement] [--refine K] [--cache DIR]

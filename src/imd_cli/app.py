@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import typer
 
-#: the streams and exit codes of every command (also in the README's "Command line"; see _common.py)
+#: the streams and exit codes of every command (also in docs/cli.md; see _common.py)
 CONVENTIONS = ("Results (tables, summaries, paths written) go to stdout, diagnostics (progress, notes, warnings, "
                "errors) to stderr; exit 0 when everything was done, 2 for a bad input or option and for a partial "
                "failure (some inputs failed, the others done and kept), 128+N when stopped by signal N (130 Ctrl-C, "

@@ -19,8 +19,8 @@ DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetenso
 TRANSFERS = ("guided", "normals", "displacement")
 #: Vertex-update iterations per transfer when ``refine`` is not given. For "guided", the cap of an update that
 #: stops early once the vertices barely move (:data:`imdnet.guided.MAX_VERTEX_ITERS`). For "normals", 3:
-#: following the network's field further over-smooths at low noise (MODEL_CARD.md, "Back to the original
-#: connectivity"). "displacement" keeps its 10.
+#: following the network's field further over-smooths at low noise (docs/experiments.md, "How the shipped
+#: default model was trained"). "displacement" keeps its 10.
 DEFAULT_REFINE = {"guided": 20, "normals": 3, "displacement": 10}
 
 
