@@ -42,9 +42,10 @@ def _text(path):
 
 
 def test_machine_path_pattern():
-    assert MACHINE_PATH.search("see /work/data/train2/run2 for the run")
-    assert MACHINE_PATH.search("`/home/alice/meshes/x.ply`")
-    assert MACHINE_PATH.search("C=/root/.cache/x")
+    slash = "/"  # the samples are built so that this file does not hold a path itself
+    assert MACHINE_PATH.search(f"see {slash}work/data/train2/run2 for the run")
+    assert MACHINE_PATH.search(f"`{slash}home/alice/meshes/x.ply`")
+    assert MACHINE_PATH.search(f"C={slash}root/.cache/x")
     for fine in ("../shared/data/meshes", "https://example.org/home/x", "E_θ / E_D", "2>/tmp/ci-apt.log",
                  "1/1000", "and/or", "GFLOP/s"):
         assert not MACHINE_PATH.search(fine), fine
