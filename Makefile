@@ -29,8 +29,10 @@ test: $(STAMP) lint
 
 # The main job on the bundled example: a CAD-like part made by imdnet.shapes, with synthetic noise (b = 0.3),
 # denoised by the shipped default model; writes the mesh, a before/after PNG and a JSON report to demo_out/.
+# `imd warmup` compiles the numba kernels first (~30 s once per install; a no-op afterwards).
 demo: $(STAMP)
 	$(VENV)/bin/imd info
+	$(VENV)/bin/imd warmup
 	$(PY) examples/201_noisy_example.py demo_out
 	$(VENV)/bin/imd denoise demo_out/example_noisy.ply -o demo_out/example_denoised.ply \
 		--gt demo_out/example_clean.ply --render demo_out/example_denoised.png --report demo_out/report.json

@@ -129,6 +129,19 @@ def choice(flag: str, values: tuple[str, ...]) -> dict:
     return {"parser": parse, "metavar": "<" + "|".join(values) + ">"}
 
 
+#: what installs the optional dependencies that some options need: {import name: how to get it}
+OPTIONAL = {"manifold3d": "pip install 'imdnet[synth]'", "pyvista": "pip install 'imd-cli[render]'",
+            "matplotlib": "pip install 'imd-cli[render]'"}
+RENDER_HINT = OPTIONAL["pyvista"]
+
+
+def render_available() -> bool:
+    """Whether a PNG can be rendered here: pyvista or matplotlib (the ``render`` extra) is installed."""
+    from importlib.util import find_spec
+
+    return any(find_spec(name) is not None for name in ("pyvista", "matplotlib"))
+
+
 #: ``MeshTopologyError.test`` values that `imd repair` fixes (a mesh that encloses a volume, rebuilt closed genus 0)
 REPAIRABLE = frozenset({"degenerate", "duplicate_faces", "components", "boundary", "nonmanifold_edges",
                         "nonmanifold_vertices", "winding", "genus"})
@@ -149,6 +162,11 @@ def user_errors(repair_hint: str | None = REPAIR_HINT):
             yield
         except typer.Exit:
             raise
+        except ModuleNotFoundError as e:  # an optional dependency (an extra) that is not installed: how to get it
+            root = (e.name or "").split(".")[0]
+            if root not in OPTIONAL or os.environ.get("IMD_DEBUG"):
+                raise
+            fail(f"this needs {root}, which is not installed: {OPTIONAL[root]}", 2)
         except (UserError, ValueError, TypeError, OSError) as e:  # MeshIOError, MeshTopologyError are ValueErrors
             if os.environ.get("IMD_DEBUG"):
                 raise
@@ -285,11 +303,15 @@ def write_json_atomic(path: Path, data: dict) -> None:
 
 
 def progress_bar(console, description: str):
-    """A rich progress bar and a ``callback(stage, fraction)`` that drives it."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    """A rich progress bar and a ``callback(stage, fraction)`` that drives it.
 
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                   TimeElapsedColumn(), console=console, transient=True)
+    Its spinner and clock tick (rich redraws from a thread) while a stage makes no progress, e.g. while numba
+    compiles the kernels on a first run.
+    """
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    bar = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
+                   TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(), console=console, transient=True)
     task = bar.add_task(description, total=1.0)
 
     def callback(stage: str, fraction: float) -> None:

@@ -84,6 +84,7 @@ from .noise import noise_command  # noqa: E402
 from .remesh import remesh_command  # noqa: E402
 from .repair import repair_command  # noqa: E402
 from .train import eval_command, train_command  # noqa: E402
+from .warmup import warmup_command  # noqa: E402
 
 app.command("denoise")(denoise_command)
 app.command("remesh")(remesh_command)
@@ -93,6 +94,7 @@ app.add_typer(dataset_app, name="dataset")
 app.command("train")(train_command)
 app.command("eval")(eval_command)
 app.command("bench")(bench_command)
+app.command("warmup")(warmup_command)
 
 
 def main() -> None:

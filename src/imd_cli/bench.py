@@ -19,11 +19,13 @@ from pathlib import Path
 import typer
 
 from ._common import (
+    RENDER_HINT,
     UserError,
     check_output_folder,
     choice,
     fail,
     removing_new_folder,
+    render_available,
     user_errors,
     worker_signals,
     write_json_atomic,
@@ -145,6 +147,11 @@ def _write_tables(out: Path, rows: list[dict], command: str) -> str:
 
 
 def _bar_plot(path: Path, table: list[dict], levels: list, methods: list) -> None:
+    """results.png: E_θ per method and noise level; skipped without matplotlib (the ``render`` extra)."""
+    from importlib.util import find_spec
+
+    if find_spec("matplotlib") is None:
+        return
     import matplotlib
 
     matplotlib.use("Agg")
@@ -306,6 +313,9 @@ def bench_command(
                 _report(console, res, errors)
             console.print(f"imd bench: {len(jobs)} meshes × {len(noise_levels)} noise levels × "
                           f"{len(chosen)} methods (+ noisy), {workers} worker(s) → {out}")
+            from ._kernels import DENOISE_STAGES, compile_notice
+
+            compile_notice(console, DENOISE_STAGES["guided"])
             if workers == 1:
                 results = (_mesh_job(j) for j in jobs)
                 for res in results:
@@ -337,7 +347,9 @@ def bench_command(
                 (f" --model {model}" if model is not None else "") + (f" -r {r}" if r is not None else "") + \
                 (f" --max-vertices {max_vertices}" if max_vertices else "")
             text = _write_tables(out, rows, command)
-            if render_meshes:
+            if render_meshes and not render_available():
+                console.print(f"note: no renders.png (no pyvista or matplotlib here: {RENDER_HINT})")
+            elif render_meshes:
                 _render_grid(out, names[:render_meshes], render_b, chosen)
             write_json_atomic(out / "bench.json", {"command": command, "meshes": names, "failed": errors})
             typer.echo(text)

@@ -33,6 +33,8 @@ def build_command(
     with user_errors():
         from imdnet.data import build_dataset, find_meshes
 
+        from ._kernels import compile_notice
+
         if not 1 <= r <= 8:
             raise ValueError(f"-r must be in 1..8, got {r}")
         if workers < 1:
@@ -42,6 +44,7 @@ def build_command(
         if n == 0:
             raise ValueError("no mesh files (.obj, .ply, .stl, .off) in the sources")
         progress_console = Console(stderr=True)
+        compile_notice(progress_console, ["parametrization"])  # the first build compiles the kernels: say so
 
         def progress(done, total, row):
             mark = {"built": "built", "skipped": "kept", "failed": "FAILED"}[row["status"]]

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from ._common import (
+    RENDER_HINT,
     REPAIR_HINT,
     REPAIRABLE,
     Stages,
@@ -18,6 +19,7 @@ from ._common import (
     choice,
     fail,
     removing_new_folder,
+    render_available,
     user_errors,
     worker_signals,
     write_json_atomic,
@@ -112,6 +114,8 @@ def denoise_command(
         check_distinct_outputs(**{"-o": out, "--render": render, "--report": report})
         if render is not None and render.suffix.lower() != ".png":
             raise ValueError(f"--render must name a .png file, got {render}")
+        if render is not None and not render_available():
+            raise UserError(f"--render needs pyvista or matplotlib: {RENDER_HINT}")
         stages = Stages()
         with stages("read"):
             V, F = load_mesh(inp)
@@ -127,13 +131,16 @@ def denoise_command(
                 V, F = repaired.V, repaired.F
         with stages("load model"):
             net, info = load_model(model, device) if model is not None else load_default_model(device)
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
-        with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
-                      transient=True) as bar:
-            task = bar.add_task("denoise", total=1.0)
+        from ._kernels import DENOISE_STAGES, compile_notice, progress_label
+
+        label = progress_label(compile_notice(console, DENOISE_STAGES[transfer]))  # a cold numba cache: say so
+        with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
+                      console=console, transient=True) as bar:  # the spinner and the clock tick while numba compiles
+            task = bar.add_task(label("denoise"), total=1.0)
             res = run(V, F, net, r=r, seed=seed, device=device, transfer=transfer, refine=refine, **guided,
-                      progress=lambda st, fr: bar.update(task, completed=fr, description=st))
+                      progress=lambda st, fr: bar.update(task, completed=fr, description=label(st)))
         trust = res.fidelity
         if connectivity == "original" and not trust["ok"]:  # refused: one line, exit 2, nothing written
             hint = "" if res.transfer == "guided" else "; the default --transfer guided may do better"
@@ -171,10 +178,10 @@ def denoise_command(
 
                 panels = [{"title": "input", "V": V, "F": F}, {"title": "denoised (IMD-Net)", "V": Vout, "F": Fout}]
                 if Vgt is not None:
-                    err = np.linalg.norm(res.vertices - Vgt, axis=1)
-                    panels.append({"title": "error: distance to ground truth", "V": res.vertices, "F": F,
-                                   "scalars": err,
-                                   "clim": (0.0, float(np.percentile(err, 99)) or 1.0), "scalar_title": "distance"})
+                    from ._render import error_panel
+
+                    err = np.linalg.norm(res.vertices - Vgt, axis=1)  # coloured as % of the ground truth's diagonal
+                    panels.append(error_panel("error vs ground truth", res.vertices, F, err, Vgt))
                     panels.append({"title": "ground truth", "V": Vgt, "F": F})
                 stats["render_backend"] = render_png(render, panels)
         if report is not None:
@@ -232,6 +239,9 @@ def _repair_if_needed(V, F, gt, inp, stages, console):
     if gt is not None:
         raise ValueError(f"--gt cannot be used with --repair here: {inp} needs repair ({problem}), and the repaired "
                          "mesh no longer has the ground truth's vertices and faces")
+    from ._kernels import compile_notice
+
+    compile_notice(console, ["repair"])
     with stages("repair"):
         res = repair(V, F)
     console.print(f"note: {inp.name} is not a closed genus-0 mesh ({problem}); repaired first: "
@@ -408,6 +418,9 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
         jobs = [{"input": str(f), "output": str(out / t.name), "model": str(model) if model else None,
                  "device": device, "threads": per_worker, "repair": repair, "connectivity": connectivity,
                  "run": run_args} for t, f in targets.items()]
+        from ._kernels import DENOISE_STAGES, compile_notice
+
+        compile_notice(console, DENOISE_STAGES[transfer])  # the workers compile them (each its own, in parallel)
         rows: list = []
 
         def done(row):

@@ -54,7 +54,10 @@ def remesh_command(
             V, F, fixes = sphparam.validate_mesh(V, F, orient=True)
         if fixes.get("flipped"):
             console.print("note: the mesh was oriented inwards; its faces were flipped")
-        bar, callback = progress_bar(console, "parametrize")
+        from ._kernels import compile_notice, progress_label
+
+        label = progress_label(compile_notice(console, [] if method == "conformal" else ["parametrization"]))
+        bar, callback = progress_bar(console, label("parametrize"))
         with stages("parametrize"), bar:
             S = sphparam.parametrize(V, F, method=method, seed=seed, progress=callback)
         with stages("remesh"):

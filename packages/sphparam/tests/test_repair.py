@@ -78,8 +78,9 @@ def test_torus_becomes_genus_zero():
 
 def test_open_cube_is_closed_flat():
     V, F = _open_cube()
-    res = repair(V, F, resolution=RES, hausdorff_samples=2000)
+    res = repair(V, F, resolution=RES, mode="voxel", hausdorff_samples=2000)
     _closed_genus0(res)
+    assert res.method == "voxel" and res.vertex_map is None
     assert res.genus_before is None and res.problem_before.startswith("[boundary]")
     # the generalised winding number is 1/2 on the hole: the lid is flat at z = 1, not caved in or bulging
     lo, hi = _bbox(res.V)

@@ -1,6 +1,10 @@
 """`repair`: turn holes, soups, several components and handles into one closed, manifold genus-0 mesh.
 
-Pipeline (sphparam-notes §9.2, "simple-point region growing"):
+Two paths (``mode``): ``"holes"`` fills the holes of an otherwise clean open genus-0 surface and keeps every
+vertex of the input (:func:`sphparam.holes.fill_holes`); ``"voxel"`` rebuilds anything that encloses a volume;
+``"auto"`` (the default) takes the holes path when it applies and the voxel path otherwise.
+
+The voxel pipeline (sphparam-notes §9.2, "simple-point region growing"):
 
 1. generalised winding number of the input at the centres of a voxel grid (robust to holes, soups,
    inverted or duplicated faces): a voxel is inside when ``|w| > 0.5``;
@@ -39,9 +43,13 @@ from scipy.sparse.csgraph import connected_components
 from .check import _check_arrays
 from .errors import MeshTopologyError
 from .hausdorff import hausdorff
+from .holes import MAX_FILL_AREA, fill_holes
 from .validate import validate_mesh
 
-__all__ = ["RepairResult", "repair"]
+__all__ = ["MODES", "RepairResult", "repair"]
+
+#: The values of ``repair(mode=...)``.
+MODES = ("auto", "holes", "voxel")
 
 #: Voxels of padding around the input's bounding box (the grid border is always outside).
 PAD = 2
@@ -73,7 +81,8 @@ class RepairResult:
     Attributes
     ----------
     V : (n, 3) float64 array
-        Vertices of the repaired mesh, in the input's coordinates.
+        Vertices of the repaired mesh, in the input's coordinates. On the ``"clean"`` and ``"holes"`` paths
+        the input's own vertices (``vertex_map``), then, for ``"holes"``, the new vertices of the patches.
     F : (m, 3) int64 array
         Triangles, counter-clockwise seen from outside; ``(V, F)`` passes :func:`sphparam.check_mesh`.
     genus_before : int or None
@@ -87,7 +96,8 @@ class RepairResult:
     components_before : int
         Connected components of the input (vertices at identical positions count as shared).
     voxel_genus : int
-        Genus of the voxelised shape before the topology control (0 when no handle had to be cut).
+        Genus of the voxelised shape before the topology control (0 when no handle had to be cut, and on the
+        paths without voxels).
     hausdorff : dict
         :func:`sphparam.hausdorff` between the input (A, the normaliser) and the result: ``hausdorff``,
         ``mean``, ``rms`` ... as fractions of the input's bounding-box diagonal (``bbox_diagonal``).
@@ -101,9 +111,17 @@ class RepairResult:
     notes : list of str
         Human-readable account of what changed.
     voxel_size : float
-        Edge of one voxel, in the input's units.
+        Edge of one voxel, in the input's units (what the voxel path would use, on the other paths).
     seconds : dict
         Wall time per stage.
+    method : str
+        The path that made the result: ``"clean"`` (the input already was a closed genus-0 mesh: only
+        welded, unreferenced vertices dropped, flipped outwards), ``"holes"`` or ``"voxel"``.
+    holes : list of int
+        Boundary edges of each hole filled (``"holes"`` path; empty otherwise).
+    vertex_map : (n_in,) int64 array or None
+        Input vertex → its index in ``V`` (-1 when dropped) on the ``"clean"`` and ``"holes"`` paths; ``None``
+        on the voxel path, which keeps no input vertex.
 
     Examples
     --------
@@ -111,6 +129,10 @@ class RepairResult:
     >>> res = repair(*icosphere(2))
     >>> res.notes, res.genus_before, res.hausdorff["hausdorff"] < 1e-12
     (['the input already is a closed genus-0 mesh: nothing to repair'], 0, True)
+    >>> V, F = icosphere(2)
+    >>> res = repair(V, F[3:])                     # three faces missing: one hole, filled
+    >>> res.method, res.holes, bool(np.array_equal(res.V[: len(V)], V))
+    ('holes', [5], True)
     """
 
     V: np.ndarray
@@ -125,16 +147,24 @@ class RepairResult:
     voxel_size: float = 0.0
     seconds: dict = field(default_factory=dict)
     distance: dict = field(default_factory=dict)
+    method: str = "voxel"
+    holes: list = field(default_factory=list)
+    vertex_map: np.ndarray | None = None
 
 
-def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, force: bool = False,
-           smooth_iterations: int = 8, hausdorff_samples: int = 50_000, seed: int = 0) -> RepairResult:
-    """Rebuild any triangle soup that encloses a volume as one closed, manifold, outward genus-0 mesh.
+def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode: str = "auto",
+           force: bool = False, max_fill_area: float = MAX_FILL_AREA, smooth_iterations: int = 8,
+           hausdorff_samples: int = 50_000, seed: int = 0) -> RepairResult:
+    """Make any triangle soup that encloses a volume one closed, manifold, outward genus-0 mesh.
 
     An input that already passes :func:`sphparam.validate_mesh` (with ``orient=True``) is returned cleaned
-    and unchanged otherwise, unless ``force``. Everything else goes through the voxel pipeline of this
-    module's docstring: geometry is quantised to the voxel size, details thinner than about one voxel are
-    lost, and handles are cut (or tunnels plugged) over about one voxel. The result is deterministic.
+    and unchanged otherwise, unless ``force``. An open surface whose only problem is its holes is closed by
+    :func:`sphparam.holes.fill_holes` (``mode="holes"`` or ``"auto"``): every input vertex is kept, bit for
+    bit and in order, a small patch per hole is appended. Everything else (``mode="voxel"``, or ``"auto"``
+    when the holes path does not apply: several components, non-manifold edges, handles, a hole larger than
+    ``max_fill_area``) goes through the voxel pipeline of this module's docstring: geometry is quantised to
+    the voxel size, details thinner than about one voxel are lost, and handles are cut (or tunnels plugged)
+    over about one voxel. The result is deterministic.
 
     Parameters
     ----------
@@ -148,8 +178,15 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     target_faces : int, optional
         Faces of the rebuilt mesh; default: the input's face count, at least ``MIN_FACES`` (500). Not used
         when a valid input is returned as it is.
+    mode : {"auto", "holes", "voxel"}
+        Which path: ``"holes"`` refuses (``MeshTopologyError`` with test ``holes``) what hole filling cannot
+        fix; ``"auto"`` falls back to the voxel path then, and says why in ``notes``.
     force : bool
-        Rebuild through the voxels even when the input is already a closed genus-0 mesh.
+        Rebuild through the voxels even when the input is already a closed genus-0 mesh (``mode`` "auto"
+        or "voxel").
+    max_fill_area : float
+        Largest patch of the holes path, as a fraction of the input's surface area
+        (:data:`sphparam.holes.MAX_FILL_AREA`, 5 %).
     smooth_iterations : int
         Taubin smoothing passes over the voxel surface before decimation (0 keeps the staircase).
     hausdorff_samples : int
@@ -166,11 +203,13 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     ------
     MeshTopologyError
         A ``ValueError``: with the failed test ``shape``, ``dtype`` (also a ``TypeError``), ``finite`` or
-        ``index`` for unusable arrays (nothing reaches libigl before these checks), or ``repair`` when the
+        ``index`` for unusable arrays (nothing reaches libigl before these checks), ``holes`` when
+        ``mode="holes"`` cannot close the input (the message says why: e.g. a hole too large), or ``repair`` when the
         input encloses no volume at this resolution, the result failed the final check, or it is too far from
         the input (:data:`MAX_INPUT_DISTANCE`, :data:`MAX_RESULT_DISTANCE`; the message gives the distances).
     ValueError
-        For a ``resolution`` or ``target_faces`` out of range.
+        For a ``resolution`` or ``target_faces`` out of range, an unknown ``mode``, or ``force`` with
+        ``mode="holes"``.
 
     Examples
     --------
@@ -189,6 +228,10 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     if target_faces is not None and (isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer))
                                      or target_faces < 4):
         raise ValueError(f"target_faces must be an integer >= 4 or None, got {target_faces!r}")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if force and mode == "holes":
+        raise ValueError("force rebuilds through the voxels: it needs mode='voxel' or 'auto', not 'holes'")
     V, F = _check_arrays(V, F)
     used = np.unique(F)
     remap = np.full(len(V), -1, dtype=np.int64)
@@ -203,7 +246,7 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
     h = _voxel(lo, hi, scale, thin, resolution)  # in units of the longest side
 
     notes: list[str] = []
-    genus_before, problem, clean = _diagnose(V, F)
+    genus_before, problem, test_before, clean = _diagnose(V, F)
     components = _components(Vu, Fu)
     seconds["check"] = time.perf_counter() - t0
     if clean is not None and not force:
@@ -222,9 +265,27 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
         seconds["verify"] = time.perf_counter() - t
         return RepairResult(V=Vc, F=Fc, genus_before=0, problem_before=None, genus_after=0, components_before=1,
                             voxel_genus=0, hausdorff=d, notes=notes, voxel_size=h * scale, seconds=seconds,
-                            distance=_distance(d, Vu, Fu, Vc, Fc, True, hausdorff_samples, seed))
+                            distance=_distance(d, Vu, Fu, Vc, Fc, True, hausdorff_samples, seed), method="clean",
+                            vertex_map=report["vertex_map"])
     if problem is not None:
         notes.append(f"input: {problem}")
+    if mode != "voxel" and not force:
+        t = time.perf_counter()
+        try:
+            if test_before != "boundary":  # holes must be the first problem check_mesh finds, or filling cannot help
+                raise MeshTopologyError("holes", f"mode='holes' only fills holes, and the input has another problem: "
+                                                 f"{problem}; use mode='voxel'")
+            Vh, Fh, filled = fill_holes(V, F, max_fill_area=max_fill_area)
+        except MeshTopologyError as e:
+            if mode == "holes" or e.test != "holes":
+                raise
+            why = "it only fills holes" if test_before != "boundary" else _reason(e)
+            notes.append(f"rebuilt through voxels: the holes path does not apply ({why})")
+            seconds["holes"] = time.perf_counter() - t
+        else:
+            seconds["holes"] = time.perf_counter() - t
+            return _holes_result(V, Vu, Fu, Vh, Fh, filled, genus_before, problem, components, notes, h * scale,
+                                 seconds, hausdorff_samples, seed)
     if components > 1 and not (problem or "").startswith("[components]"):
         notes.append(f"input has {components} connected components")
     if h < 1.0 / resolution:
@@ -324,6 +385,36 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, forc
                         voxel_size=h * scale, seconds=seconds, distance=dist)
 
 
+def _reason(e: MeshTopologyError) -> str:
+    """The message of a holes-path refusal without its test tag and its advice (the caller falls back)."""
+    return str(e).removeprefix(f"[{e.test}] ").removesuffix("; use mode='voxel'")
+
+
+def _holes_result(V, Vu, Fu, Vh, Fh, filled, genus_before, problem, components, notes, voxel, seconds, samples,
+                  seed) -> RepairResult:
+    """The :class:`RepairResult` of the holes path, with its distance to the input."""
+    t = time.perf_counter()
+    n = len(filled["holes"])
+    kept = "every input vertex kept" if filled["merged_vertices"] + filled["removed_unreferenced"] == 0 else \
+        (f"the input's vertices kept ({filled['merged_vertices']} coincident ones merged, "
+         f"{filled['removed_unreferenced']} unreferenced dropped)")
+    notes.append(f"filled {n} hole{'s' if n > 1 else ''} ({', '.join(map(str, filled['holes']))} boundary edges; "
+                 f"{filled['new_vertices']} vertices and {filled['new_faces']} faces added, "
+                 f"{100 * filled['fill_area']:.2g}% of the surface area): {kept}")
+    if filled["flipped"]:
+        notes.append("faces were flipped to point outwards")
+    d = hausdorff(Vu, Fu, Vh, Fh, n_samples=samples, seed=seed)
+    dist = _distance(d, Vu, Fu, Vh, Fh, True, samples, seed)
+    absolute = d["hausdorff"] * d["bbox_diagonal"]
+    notes.append(f"Hausdorff distance to the input: {absolute:.3g} ({d['hausdorff']:.3g} of the bbox diagonal): "
+                 "how far the patches reach from the rims of their holes")
+    seconds["verify"] = time.perf_counter() - t
+    return RepairResult(V=Vh, F=Fh, genus_before=genus_before, problem_before=problem, genus_after=0,
+                        components_before=components, voxel_genus=0, hausdorff=d, notes=notes, voxel_size=voxel,
+                        seconds=seconds, distance=dist, method="holes", holes=list(filled["holes"]),
+                        vertex_map=filled["vertex_map"])
+
+
 def _thinnest(V: np.ndarray) -> float:
     """The smallest of the bounding-box sides and the principal extents of the points ``V``."""
     X = V - V.mean(axis=0)
@@ -407,12 +498,12 @@ def _occupancy(V: np.ndarray, F: np.ndarray, origin: np.ndarray, h: float, shape
 
 def _diagnose(V, F):
     """Genus of the input (None unless one closed, consistently wound manifold), its first problem (None if
-    it is valid) and, when valid, ``validate_mesh(V, F, orient=True)``."""
+    it is valid) and that problem's test name, and, when valid, ``validate_mesh(V, F, orient=True)``."""
     try:
         clean = validate_mesh(V, F, orient=True)
     except MeshTopologyError as e:
-        return (int(e.count) if e.test == "genus" else None), str(e), None
-    return 0, None, clean
+        return (int(e.count) if e.test == "genus" else None), str(e), e.test, None
+    return 0, None, None, clean
 
 
 def _components(V: np.ndarray, F: np.ndarray) -> int:

@@ -13,8 +13,24 @@ def _segments(radius: float, seg_len: float) -> int:
     return int(min(max(4 * math.ceil(n / 4), 32), 720))
 
 
+def _manifold3d():
+    """The manifold3d module, which the procedural shapes need: the ``synth`` extra of imdnet.
+
+    Raises
+    ------
+    ModuleNotFoundError
+        If it is not installed (the message says how to install it).
+    """
+    try:
+        import manifold3d
+    except ModuleNotFoundError as e:
+        raise ModuleNotFoundError("the procedural shapes of imdnet.shapes need manifold3d: "
+                                  "pip install 'imdnet[synth]'", name="manifold3d") from e
+    return manifold3d
+
+
 def _solid(kind: str, p: dict, seg_len: float):
-    import manifold3d as m3
+    m3 = _manifold3d()
 
     M = m3.Manifold
     if kind == "box":

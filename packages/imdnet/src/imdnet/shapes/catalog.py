@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._primitives import _edge_for, _normalize, _segments, _solid, _to_arrays
+from ._primitives import _edge_for, _manifold3d, _normalize, _segments, _solid, _to_arrays
 from .remesh import isotropic_remesh
 
 __all__ = ["fandisk_like", "example_part", "FANDISK_PLANES"]
@@ -52,7 +52,7 @@ def fandisk_like(n_vertices: int = 8000):
     >>> 800 < len(V) < 1300
     True
     """
-    import manifold3d as m3
+    m3 = _manifold3d()
 
     if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
         raise ValueError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
@@ -89,7 +89,7 @@ def example_part(n_vertices: int = 6000):
     >>> bool(abs(np.linalg.norm(V.max(axis=0) - V.min(axis=0)) - 1) < 1e-9)
     True
     """
-    import manifold3d as m3
+    m3 = _manifold3d()
 
     if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
         raise ValueError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ._primitives import _segments
+from ._primitives import _manifold3d, _segments
 from .csg import _search
 
 __all__ = ["limbed_shape", "LIMBED_VERTEX_RANGE"]
@@ -27,14 +27,14 @@ LIMBED_VERTEX_RANGE = (3000, 20000)
 
 
 def _capsule(a: np.ndarray, b: np.ndarray, rad: float, seg_len: float):
-    import manifold3d as m3
+    m3 = _manifold3d()
 
     s = m3.Manifold.sphere(rad, _segments(rad, seg_len))
     return m3.Manifold.batch_hull([s.translate(a.tolist()), s.translate(b.tolist())])
 
 
 def _ellipsoid(radii: np.ndarray, at: np.ndarray, seg_len: float):
-    import manifold3d as m3
+    m3 = _manifold3d()
 
     return m3.Manifold.sphere(1.0, _segments(float(radii.max()), seg_len)).scale(radii.tolist()).translate(
         at.tolist())
