@@ -55,8 +55,8 @@ CHOICES = [
     (["remesh"], "--method", "imd_cli.remesh:METHODS", "sphparam:METHODS"),
     (["remesh"], "--rule", "imd_cli.remesh:RULES", "sphparam.remesh:RULES"),
     (["train"], "--arch", "imd_cli.train:ARCHS", "imdnet.models:ARCHS"),
-    (["train"], "--features", "imd_cli.train:FEATURES", "imdnet.models:FEATURES"),
     (["train"], "--loss-weighting", "imd_cli.train:LOSS_WEIGHTINGS", "imdnet.training:LOSS_WEIGHTINGS"),
+    (["train"], "--param-source", "imd_cli.train:PARAM_SOURCES", "imdnet.data.samples:PARAM_SOURCES"),
     (["bench"], "--ablation", "imd_cli.bench:ABLATIONS", None),
 ]
 

@@ -91,7 +91,7 @@ def test_train_resume_finishes_the_remaining_epochs(pipeline):
     assert json.loads((pipeline / "run" / "last" / "state.json").read_text())["epoch"] == 2
 
 
-@pytest.mark.parametrize("option, value", [("--features", "normals"), ("--loss-weighting", "foo"),
+@pytest.mark.parametrize("option, value", [("--loss-weighting", "sqrt"), ("--loss-weighting", "foo"),
                                            ("--normal-weight", "-0.5"),
                                            ("--val-shapes", "b0,nosuch"), ("--val-shapes", "b0,b1,b2")])
 def test_train_bad_option_exit_2_and_no_run_folder(pipeline, tmp_path, option, value):
@@ -131,22 +131,23 @@ def test_train_init_warns_in_one_line_when_its_held_out_shapes_would_train(pipel
     assert res.exit_code == 0 and "warning" not in res.stderr, res.stderr
 
 
-def test_train_laplacian_features_with_relative_loss(pipeline, tmp_path):
+def test_train_with_relative_loss_records_its_map_and_resumes(pipeline, tmp_path):
     from imdnet.checkpoint import load_model
+    from imdnet.data import PARAMETRIZATION
 
     args = ["train", str(pipeline / "data"), "-o", str(tmp_path / "run"), "-r", "2", "--widths", "4,6",
-            "--batch-size", "2", "--samples-per-shape", "1", "--features", "laplacian",
-            "--loss-weighting", "relative"]
+            "--batch-size", "2", "--samples-per-shape", "1", "--loss-weighting", "relative"]
     res = runner.invoke(app, [*args, "--epochs", "1"])
     assert res.exit_code == 0, res.output
     state = json.loads((tmp_path / "run" / "last" / "state.json").read_text())
-    assert state["config"]["features"] == "laplacian" and state["config"]["loss_weighting"] == "relative"
+    assert state["config"]["loss_weighting"] == "relative" and "features" not in state["config"]
     assert np.isfinite(state["history"][0]["train_loss"])
-    model, _ = load_model(tmp_path / "run" / "best.safetensors")
-    assert model.features == "laplacian"
-    # a resumed run must keep the input features (the stem's weights have another shape)
-    res = runner.invoke(app, [*args[:-4], "--epochs", "2", "--resume"])
-    assert res.exit_code == 2 and "features=laplacian" in res.stderr
+    _, info = load_model(tmp_path / "run" / "best.safetensors")
+    assert info["parametrization"] == PARAMETRIZATION  # what `imd denoise` parametrizes with for this model
+    res = runner.invoke(app, [*args, "--epochs", "2", "--resume"])
+    assert res.exit_code == 0 and json.loads((tmp_path / "run" / "last" / "state.json").read_text())["epoch"] == 1
+    res = runner.invoke(app, [*args, "--epochs", "3", "--resume", "--features", "positions"])
+    assert res.exit_code == 2 and "--features" in res.stderr  # the option is gone
 
 
 def test_denoise_both_connectivities_and_report(tmp_path, pipeline):

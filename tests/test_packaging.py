@@ -69,3 +69,33 @@ def test_the_fresh_install_check_installs_in_the_documented_order():
     installs = [line for line in script.splitlines() if line.startswith("pip_install ")]
     assert installs and not [line for line in installs if " -e" in line or "--no-deps" in line]
     assert ".ci/fresh_install.sh" in (ROOT / ".ci" / "run").read_text()
+
+
+#: import name of each distribution whose names differ
+IMPORT_NAME = {"libigl": "igl", "pillow": "PIL", "imd-icosphere": "icosphere", "imd-sphparam": "sphparam",
+               "imd-icoconv": "icoconv", "manifold3d": "manifold3d"}
+#: where each distribution's code is
+SOURCES = {"packages/icosphere": "packages/icosphere/src", "packages/sphparam": "packages/sphparam/src",
+           "packages/icoconv": "packages/icoconv/src", "packages/imdnet": "packages/imdnet/src", ".": "src"}
+
+
+@pytest.mark.parametrize("folder", ORDER)
+def test_every_declared_dependency_is_imported(folder):
+    """A dependency nothing imports is dropped (issue 19: networkx and pillow were declared by sphparam). Imported
+    means an import statement, or the name as a string (``importlib.import_module("icoconv.errors")``, a version
+    lookup of ``"imd-icoconv"``)."""
+    import re
+
+    project = _project(folder)["project"]
+    declared = [_name(r) for r in project["dependencies"]]
+    declared += [_name(r) for extra in project.get("optional-dependencies", {}).values() for r in extra]
+    code = "\n".join(p.read_text() for p in (ROOT / SOURCES[folder]).rglob("*.py"))
+
+    def used(dist: str) -> bool:
+        name = re.escape(IMPORT_NAME.get(dist, dist))
+        return bool(re.search(rf"^\s*(import|from)\s+{name}\b", code, re.M)
+                    or re.search(rf"[\"']({name}|{re.escape(dist)})[.\"']", code))
+
+    unused = [d for d in declared if not used(d)]
+    assert not unused, f"{folder} declares {unused} but nothing in {SOURCES[folder]} imports them"
+

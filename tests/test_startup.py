@@ -1,6 +1,7 @@
 """First contact with the command line: lazy imports (no torch where no network runs) and the first-run notice
 while numba compiles the geometry kernels."""
 
+import importlib
 import os
 import subprocess
 import sys
@@ -170,9 +171,11 @@ def test_denoise_prints_the_notice_before_the_pipeline_runs(tmp_path, small_mesh
     asked = cache_state(cold)
 
     def stop(*args, **kwargs):
-        raise ValueError("stopped by the test")
+        from imdnet.errors import ImdnetError
 
-    monkeypatch.setattr(sys.modules["imdnet.denoise"], "run", stop)
+        raise ImdnetError("stopped by the test")  # a refusal of the input: exit 2
+
+    monkeypatch.setattr(importlib.import_module("imdnet.denoise"), "run", stop)
     res = runner.invoke(app, ["denoise", str(small_mesh), "-o", str(tmp_path / "out.ply")])
     assert res.exit_code == 2 and "stopped by the test" in res.stderr
     assert res.stderr.count("compiling geometry kernels") == (1 if cold else 0), res.stderr
@@ -219,10 +222,15 @@ def test_synth_without_manifold3d_names_the_extra(tmp_path, monkeypatch):
     assert not (tmp_path / "shapes").exists()
 
 
-def test_a_missing_module_that_is_no_extra_stays_a_bug(tmp_path, monkeypatch):
-    """Only the extras' modules are turned into the one line: any other missing module is a bug (traceback)."""
+def test_a_missing_module_that_is_no_extra_stays_a_bug(tmp_path, monkeypatch, capsys):
+    """Only the extras' modules get the "pip install" line: any other missing module is a bug (exit 1)."""
+    import typer
+
     from imd_cli._common import user_errors
 
-    with pytest.raises(ModuleNotFoundError):
+    monkeypatch.delenv("IMD_DEBUG", raising=False)
+    with pytest.raises(typer.Exit) as done:
         with user_errors():
             raise ModuleNotFoundError("No module named 'scipy'", name="scipy")
+    assert done.value.exit_code == 1
+    assert capsys.readouterr().err.startswith("imd: bug: ModuleNotFoundError: No module named 'scipy'")

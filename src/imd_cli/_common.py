@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -149,40 +150,116 @@ REPAIRABLE = frozenset({"degenerate", "duplicate_faces", "components", "boundary
 REPAIR_HINT = "fix: `imd repair IN -o FIXED.ply` rebuilds it as one closed genus-0 mesh"
 
 
+#: the error families of the libraries, (module, base class): what they raise about the user's input
+FAMILIES = (("icosphere.errors", "IcosphereError"), ("sphparam.errors", "SphparamError"),
+            ("icoconv.errors", "IcoconvError"), ("imdnet.errors", "ImdnetError"))
+#: the end of the one line that reports a bug
+BUG_HINT = ("this is a bug in imd, not a problem with your input: run again with `imd --debug ...` (or IMD_DEBUG=1) "
+            "to see the traceback, and please report it")
+_debug = False
+
+
+def set_debug(on: bool) -> None:
+    """``imd --debug``: print the traceback of every error (after it, the one line and the exit code as without)."""
+    global _debug
+    _debug = bool(on)
+
+
+def debugging() -> bool:
+    """Whether tracebacks are printed: ``imd --debug`` or ``IMD_DEBUG`` set to anything but empty or ``0``."""
+    return _debug or os.environ.get("IMD_DEBUG", "") not in ("", "0")
+
+
+def _out_of_memory(e: BaseException) -> bool:
+    if isinstance(e, MemoryError):
+        return True
+    torch = sys.modules.get("torch")  # torch's own "CUDA out of memory" is a RuntimeError
+    return torch is not None and isinstance(e, getattr(torch.cuda, "OutOfMemoryError", ()))
+
+
+def is_user_error(e: BaseException) -> bool:
+    """Whether ``e`` is about the user's input or surroundings (exit 2) rather than a bug (exit 1).
+
+    User-facing: :class:`UserError` (the CLI's own checks), the libraries' error families (:data:`FAMILIES`:
+    ``sphparam.MeshTopologyError``, ``sphparam.MeshIOError``, ``imdnet.ModelFileError``, ...), ``OSError`` (a file
+    or folder of the user's: missing, unreadable, a full disk) and running out of memory. Anything else, a plain
+    ``ValueError`` or ``TypeError`` and the libraries' ``InternalError`` included, is a bug.
+    """
+    if isinstance(e, (UserError, OSError)) or _out_of_memory(e):
+        return True
+    for module, name in FAMILIES:  # no import: a library that is not imported raised nothing
+        family = getattr(sys.modules.get(module), name, None)
+        if family is not None and isinstance(e, family):
+            return True
+    return False
+
+
+def describe(e: BaseException, repair_hint: str | None = REPAIR_HINT) -> str:
+    """The one line (without ``imd: error:``) that names a user-facing error ``e`` (:func:`is_user_error`).
+
+    A mesh that could not be mapped (``ParametrizationError``) or a training run that diverged (``TrainingError``),
+    the user-facing errors that are also RuntimeErrors, are named by their type; a topology problem that
+    `imd repair` fixes (:data:`REPAIRABLE`) ends with ``repair_hint`` (None: nothing).
+    """
+    if _out_of_memory(e):
+        return "out of memory: the mesh is too large for this machine (decimate it first)"
+    message = " ".join(str(e).split()) or type(e).__name__
+    if isinstance(e, RuntimeError) and not isinstance(e, UserError):
+        message = f"{type(e).__name__}: {message}"
+    if repair_hint and getattr(e, "test", None) in REPAIRABLE:
+        message += f"; {repair_hint}"
+    return message
+
+
+def describe_bug(e: BaseException) -> str:
+    """``Type: message``, one line, for an exception that is a bug (the batch commands' per-file reason)."""
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+def report(e: BaseException, repair_hint: str | None = REPAIR_HINT) -> None:
+    """End the command for the exception ``e``: one line on stderr and exit 2 for a user-facing error, or
+    ``imd: bug: ...`` and exit 1 for any other; with :func:`debugging`, the traceback first."""
+    import traceback
+
+    if debugging():
+        traceback.print_exception(type(e), e, e.__traceback__, file=sys.stderr)
+        sys.stderr.flush()
+    if is_user_error(e):
+        fail(describe(e, repair_hint), 2)
+    typer.echo(f"imd: bug: {describe_bug(e)} ({BUG_HINT})", err=True)
+    raise typer.Exit(1)
+
+
 @contextlib.contextmanager
 def user_errors(repair_hint: str | None = REPAIR_HINT):
-    """Turn input problems into one stderr line and exit 2; Ctrl-C, SIGTERM and SIGHUP into one line and
-    exit 128 + the signal's number (:func:`stop_signals` is on within the block).
+    """Report every error of the block in one stderr line (:func:`report`): exit 2 for a problem of the user's
+    input (:func:`is_user_error`), exit 1 and ``imd: bug: ...`` for anything else; Ctrl-C, SIGTERM and SIGHUP as
+    one line and exit 128 + the signal's number (:func:`stop_signals` is on within the block).
 
-    A topology problem that `imd repair` fixes (:data:`REPAIRABLE`) ends with ``repair_hint`` (None: nothing).
-    Set ``IMD_DEBUG=1`` to see the traceback of an unexpected error.
+    A missing optional dependency (an extra, :data:`OPTIONAL`) says how to install it (exit 2). A topology problem
+    that `imd repair` fixes (:data:`REPAIRABLE`) ends with ``repair_hint`` (None: nothing). ``imd --debug`` or
+    ``IMD_DEBUG=1`` prints the traceback before the line.
     """
     with stop_signals():
         try:
             yield
-        except typer.Exit:
+        except (typer.Exit, typer.Abort):
             raise
-        except ModuleNotFoundError as e:  # an optional dependency (an extra) that is not installed: how to get it
-            root = (e.name or "").split(".")[0]
-            if root not in OPTIONAL or os.environ.get("IMD_DEBUG"):
-                raise
-            fail(f"this needs {root}, which is not installed: {OPTIONAL[root]}", 2)
-        except (UserError, ValueError, TypeError, OSError) as e:  # MeshIOError, MeshTopologyError are ValueErrors
-            if os.environ.get("IMD_DEBUG"):
-                raise
-            message = str(e) or type(e).__name__
-            if repair_hint and getattr(e, "test", None) in REPAIRABLE:
-                message += f"; {repair_hint}"
-            fail(message, 2)
-        except RuntimeError as e:  # ParametrizationError and friends: the input could not be processed
-            if os.environ.get("IMD_DEBUG"):
-                raise
-            fail(f"{type(e).__name__}: {e}", 2)
-        except MemoryError:
-            fail("out of memory: the mesh is too large for this machine (decimate it first)", 2)
         except KeyboardInterrupt as e:  # Ctrl-C, and SIGTERM / SIGHUP as Terminated
             signum = getattr(e, "signum", signal.SIGINT)
             fail(f"interrupted by {signal.Signals(signum).name}", 128 + signum)
+        except ModuleNotFoundError as e:  # an optional dependency (an extra) that is not installed: how to get it
+            root = (e.name or "").split(".")[0]
+            if root not in OPTIONAL:
+                report(e)  # any other missing module is a broken installation or a bug
+            if debugging():
+                import traceback
+
+                traceback.print_exc()
+            fail(f"this needs {root}, which is not installed: {OPTIONAL[root]}", 2)
+        except Exception as e:  # noqa: BLE001 - every error ends as one line: the user's (2) or a bug (1)
+            report(e, repair_hint)
 
 
 def check_device(device: str) -> str:

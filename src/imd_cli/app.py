@@ -11,7 +11,8 @@ import typer
 CONVENTIONS = ("Results (tables, summaries, paths written) go to stdout, diagnostics (progress, notes, warnings, "
                "errors) to stderr; exit 0 when everything was done, 2 for a bad input or option and for a partial "
                "failure (some inputs failed, the others done and kept), 128+N when stopped by signal N (130 Ctrl-C, "
-               "143 SIGTERM, 129 SIGHUP; no temporary or half-written file left), 1 for a bug.")
+               "143 SIGTERM, 129 SIGHUP; no temporary or half-written file left), 1 for a bug (one line saying so; "
+               "imd --debug or IMD_DEBUG=1 prints the traceback of any error).")
 
 app = typer.Typer(
     name="imd",
@@ -44,8 +45,13 @@ def _version(value: bool) -> None:
 def _root(
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
                                  help="Print the versions of imd and its libraries and exit."),
+    debug: bool = typer.Option(False, "--debug", help="Print the traceback of an error before its one line "
+                               "(as IMD_DEBUG=1 does); the exit code stays the same."),
 ) -> None:
     """Icosahedral mesh denoising (IMD-Net) toolkit. Run `imd COMMAND --help` for a command's options."""
+    from ._common import set_debug
+
+    set_debug(debug)
 
 
 @app.command()
@@ -98,8 +104,17 @@ app.command("warmup")(warmup_command)
 
 
 def main() -> None:
-    """Entry point of the ``imd`` script."""
-    app()
+    """Entry point of the ``imd`` script: an error that escapes a command's own reporting is still one line (a bug:
+    exit 1; the traceback with ``--debug`` or ``IMD_DEBUG=1``)."""
+    try:
+        app()
+    except Exception as e:  # noqa: BLE001 - outside every command's user_errors: one line, not a traceback
+        from ._common import report
+
+        try:
+            report(e)
+        except typer.Exit as done:
+            raise SystemExit(done.exit_code) from None
 
 
 if __name__ == "__main__":

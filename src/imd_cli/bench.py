@@ -19,11 +19,15 @@ from pathlib import Path
 import typer
 
 from ._common import (
+    BUG_HINT,
     RENDER_HINT,
     UserError,
     check_output_folder,
     choice,
+    debugging,
+    describe_bug,
     fail,
+    is_user_error,
     removing_new_folder,
     render_available,
     user_errors,
@@ -90,7 +94,12 @@ def _mesh_job(job: dict) -> dict:
                 count += 1
         return {"mesh": name, "done": count, "error": None}
     except Exception as e:  # noqa: BLE001 - one bad mesh must not end the benchmark: it is reported
-        return {"mesh": name, "done": 0, "error": f"{type(e).__name__}: {' '.join(str(e).split())}"}
+        if is_user_error(e):
+            return {"mesh": name, "done": 0, "error": describe_bug(e)}  # "Type: message": the type says which stage
+        import traceback
+
+        return {"mesh": name, "done": 0, "error": f"bug: {describe_bug(e)}", "bug": True,
+                "traceback": "".join(traceback.format_exception(type(e), e, e.__traceback__))}
 
 
 def _read_cells(out: Path, meshes: set, levels: list, methods: list) -> list[dict]:
@@ -353,10 +362,15 @@ def bench_command(
                 _render_grid(out, names[:render_meshes], render_b, chosen)
             write_json_atomic(out / "bench.json", {"command": command, "meshes": names, "failed": errors})
             typer.echo(text)
-        if errors:  # a partial failure: exit 2, as `imd dataset build`
-            first = errors[0]
-            fail(f"{len(errors)} of {len(jobs) + len(pre_errors)} meshes failed (listed in {out / 'bench.json'}); "
-                 f"first: {first['mesh']}: {first['error']}")
+        if errors:  # a partial failure: exit 2, as `imd dataset build`; exit 1 if one failed for a bug
+            bugs = [e for e in errors if e.get("bug")]
+            first = (bugs or errors)[0]
+            line = f"{len(errors)} of {len(jobs) + len(pre_errors)} meshes failed (listed in {out / 'bench.json'}); " \
+                   f"first: {first['mesh']}: {first['error']}"
+            if bugs:
+                typer.echo(f"imd: bug: {line} ({BUG_HINT})", err=True)
+                raise typer.Exit(1)
+            fail(line)
 
 
 def _check_settings(out: Path, model: Path | None, r: int | None, seed: int, paths) -> None:
@@ -385,6 +399,9 @@ def _check_settings(out: Path, model: Path | None, r: int | None, seed: int, pat
 
 
 def _report(console, res: dict, errors: list) -> None:
+    trace = res.pop("traceback", None)
+    if trace and debugging():
+        console.file.write(trace)
     if res["error"]:
         errors.append(res)
         console.print(f"imd bench: {res['mesh']}: {res['error']}", style="red", markup=False, highlight=False,

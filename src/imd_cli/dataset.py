@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import check_output_folder, fail, removing_new_folder, user_errors
+from ._common import UserError, check_output_folder, fail, removing_new_folder, user_errors
 
 dataset_app = typer.Typer(help="Build training datasets.", no_args_is_help=True)
 
@@ -36,13 +36,13 @@ def build_command(
         from ._kernels import compile_notice
 
         if not 1 <= r <= 8:
-            raise ValueError(f"-r must be in 1..8, got {r}")
+            raise UserError(f"-r must be in 1..8, got {r}")
         if workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {workers}")
+            raise UserError(f"--workers must be >= 1, got {workers}")
         check_output_folder(out, "--out")
         n = len(find_meshes(sources))
         if n == 0:
-            raise ValueError("no mesh files (.obj, .ply, .stl, .off) in the sources")
+            raise UserError("no mesh files (.obj, .ply, .stl, .off) in the sources")
         progress_console = Console(stderr=True)
         compile_notice(progress_console, ["parametrization"])  # the first build compiles the kernels: say so
 
@@ -89,7 +89,7 @@ def synth_command(
         from imdnet.shapes import synth_dataset
 
         if n < 1:
-            raise ValueError(f"N must be >= 1, got {n}")
+            raise UserError(f"N must be >= 1, got {n}")
         check_output_folder(out, "-o")
         chosen = tuple(k for k in kinds.split(",") if k)
         n_vertices = None
@@ -97,7 +97,7 @@ def synth_command(
             try:
                 n_vertices = int(vertices.strip())
             except ValueError:
-                raise ValueError(f"--vertices must be an integer, got {vertices!r}") from None
+                raise UserError(f"--vertices must be an integer, got {vertices!r}") from None
         with removing_new_folder(out):
             paths = synth_dataset(n, out, seed=seed, kinds=chosen, n_vertices=n_vertices)
     typer.echo(f"{len(paths)} shapes in {out}")
@@ -128,14 +128,14 @@ def cad_command(
         try:
             counts = [int(x) for x in vertices.split(",")]
         except ValueError:
-            raise ValueError(f"--vertices must be comma-separated integers, got {vertices!r}") from None
+            raise UserError(f"--vertices must be comma-separated integers, got {vertices!r}") from None
         bad = [n for n in counts if not lo <= n <= hi]
         if bad:
-            raise ValueError(f"--vertices must be in {lo}..{hi}, got {bad[0]}")
+            raise UserError(f"--vertices must be in {lo}..{hi}, got {bad[0]}")
         if len(set(counts)) != len(counts):
-            raise ValueError(f"--vertices must be distinct, got {vertices!r}")
+            raise UserError(f"--vertices must be distinct, got {vertices!r}")
         if workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {workers}")
+            raise UserError(f"--workers must be >= 1, got {workers}")
         check_output_folder(out, "--out")
         progress_console = Console(stderr=True)
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import typer
 
 from ._common import (
+    BUG_HINT,
     RENDER_HINT,
     REPAIR_HINT,
-    REPAIRABLE,
     Stages,
     UserError,
     check_device,
@@ -17,7 +17,11 @@ from ._common import (
     check_output_folder,
     check_output_path,
     choice,
+    debugging,
+    describe,
+    describe_bug,
     fail,
+    is_user_error,
     removing_new_folder,
     render_available,
     user_errors,
@@ -96,16 +100,16 @@ def denoise_command(
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
 
         if workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {workers}")
+            raise UserError(f"--workers must be >= 1, got {workers}")
         if refine is not None and refine < 0:
-            raise ValueError(f"--refine must be >= 0, got {refine}")
+            raise UserError(f"--refine must be >= 0, got {refine}")
         guided = _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
         check_device(device)
         if r is not None and not 1 <= r <= 8:
-            raise ValueError(f"-r must be in 1..8, got {r}")
+            raise UserError(f"-r must be in 1..8, got {r}")
         if threads is not None:
             if threads < 1:
-                raise ValueError(f"--threads must be >= 1, got {threads}")
+                raise UserError(f"--threads must be >= 1, got {threads}")
             torch.set_num_threads(threads)
         check_output_path(inp, out, MESH_SUFFIXES)
         for extra in (render, report):
@@ -113,7 +117,7 @@ def denoise_command(
                 check_output_path(inp, extra)
         check_distinct_outputs(**{"-o": out, "--render": render, "--report": report})
         if render is not None and render.suffix.lower() != ".png":
-            raise ValueError(f"--render must name a .png file, got {render}")
+            raise UserError(f"--render must name a .png file, got {render}")
         if render is not None and not render_available():
             raise UserError(f"--render needs pyvista or matplotlib: {RENDER_HINT}")
         stages = Stages()
@@ -123,7 +127,7 @@ def denoise_command(
             if gt is not None:
                 Vgt, Fgt = load_mesh(gt)
                 if Vgt.shape != V.shape or not np.array_equal(Fgt, F):
-                    raise ValueError(f"--gt {gt} must have the same vertices count and faces as {inp}")
+                    raise UserError(f"--gt {gt} must have the same vertices count and faces as {inp}")
         repaired = None
         if repair:
             repaired = _repair_if_needed(V, F, gt, inp, stages, console)
@@ -194,8 +198,9 @@ def denoise_command(
         how = (f"original, guided transfer: noise b ≈ {res.noise_estimate:.3f}, filtered for b = {p['b']:.3f} "
                f"as a {p['content']} surface (σ_n {p['sigma_n']:.2f}, σ_g {p['sigma_g']:.2f}, "
                f"σ_p {p['sigma_p']:.2f}, {p['normal_iters']} normal iterations in at most {p['rounds']} rounds of "
-               f"{p['normal_iters_max']}, "
-               f"≤ {res.refine} vertex iterations)")
+               f"{p['normal_iters_max']}" + (f" and a polish of {p['polish_iters']} (σ_n {p['polish_sigma_n']:.2f})"
+                                           if p.get("polish_iters") else "") +
+               f", ≤ {res.refine} vertex iterations)")
     line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
     if Vgt is not None:
         line += f"; E_θ {stats['E_theta_noisy']:.2f}° → {stats['E_theta']:.2f}°"
@@ -210,17 +215,17 @@ def _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
         try:
             given["strength"] = float(strength)
         except ValueError:
-            raise ValueError(f"--strength must be auto or a noise level b >= 0, got {strength!r}") from None
+            raise UserError(f"--strength must be auto or a noise level b >= 0, got {strength!r}") from None
         if not (given["strength"] >= 0 and given["strength"] < float("inf")):
-            raise ValueError(f"--strength must be auto or a noise level b >= 0, got {strength!r}")
+            raise UserError(f"--strength must be auto or a noise level b >= 0, got {strength!r}")
     if transfer != "guided" and given:
         flags = ", ".join("--" + k.replace("_", "-") for k in given)
-        raise ValueError(f"{flags} only apply to --transfer guided, got --transfer {transfer}")
+        raise UserError(f"{flags} only apply to --transfer guided, got --transfer {transfer}")
     for key in ("sigma_n", "sigma_g", "sigma_p"):
         if key in given and not (given[key] > 0 and given[key] < float("inf")):
-            raise ValueError(f"--{key.replace('_', '-')} must be > 0, got {given[key]}")
+            raise UserError(f"--{key.replace('_', '-')} must be > 0, got {given[key]}")
     if given.get("normal_iters", 0) < 0:
-        raise ValueError(f"--normal-iters must be >= 0, got {normal_iters}")
+        raise UserError(f"--normal-iters must be >= 0, got {normal_iters}")
     return given
 
 
@@ -237,8 +242,8 @@ def _repair_if_needed(V, F, gt, inp, stages, console):
             raise  # unusable arrays: nothing to repair
         problem = str(e)
     if gt is not None:
-        raise ValueError(f"--gt cannot be used with --repair here: {inp} needs repair ({problem}), and the repaired "
-                         "mesh no longer has the ground truth's vertices and faces")
+        raise UserError(f"--gt cannot be used with --repair here: {inp} needs repair ({problem}), and the repaired "
+                        "mesh no longer has the ground truth's vertices and faces")
     from ._kernels import compile_notice
 
     compile_notice(console, ["repair"])
@@ -296,16 +301,16 @@ def _expand(inputs: list[Path], suffixes: tuple[str, ...]) -> list[Path]:
     return unique
 
 
-def _reason(e: BaseException, repair: bool) -> str:
-    """One line for a failed file of a batch, worded as :func:`user_errors` words a single input's error."""
-    message = " ".join(str(e).split()) or type(e).__name__
-    if isinstance(e, MemoryError):
-        return "out of memory: the mesh is too large for this machine (decimate it first)"
-    if not isinstance(e, (UserError, ValueError, TypeError, OSError)):  # RuntimeErrors (ParametrizationError ...)
-        message = f"{type(e).__name__}: {message}"
-    if not repair and getattr(e, "test", None) in REPAIRABLE:
-        message += f"; {_HINT}"
-    return message
+def _failure(e: BaseException, repair: bool) -> dict:
+    """What a batch row records for a failed file: its one-line ``reason``, worded as :func:`user_errors` words a
+    single input's error; for a bug (not :func:`is_user_error`) also ``bug`` and the ``traceback`` (printed by
+    the parent with --debug, never written to the report)."""
+    import traceback
+
+    if is_user_error(e):
+        return {"reason": describe(e, None if repair else _HINT)}
+    return {"reason": f"bug: {describe_bug(e)}", "bug": True,
+            "traceback": "".join(traceback.format_exception(type(e), e, e.__traceback__))}
 
 
 #: a batch worker's model, loaded once per process: {(model file, device): model}
@@ -361,7 +366,7 @@ def _batch_job(job: dict) -> dict:
     except KeyboardInterrupt:
         raise
     except Exception as e:  # noqa: BLE001 - one bad file must not end the batch: it is reported
-        row["reason"] = _reason(e, job["repair"])
+        row.update(_failure(e, job["repair"]))
     row["seconds"] = round(time.perf_counter() - t0, 3)
     return row
 
@@ -382,13 +387,13 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
         if render is not None or gt is not None:
             raise UserError("--render and --gt take one input: give one IN and -o FILE")
         if workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {workers}")
+            raise UserError(f"--workers must be >= 1, got {workers}")
         if refine is not None and refine < 0:
-            raise ValueError(f"--refine must be >= 0, got {refine}")
+            raise UserError(f"--refine must be >= 0, got {refine}")
         if r is not None and not 1 <= r <= 8:
-            raise ValueError(f"-r must be in 1..8, got {r}")
+            raise UserError(f"-r must be in 1..8, got {r}")
         if threads is not None and threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {threads}")
+            raise UserError(f"--threads must be >= 1, got {threads}")
         guided = _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
         check_device(device)
         if model is not None and not Path(model).is_file():
@@ -424,6 +429,9 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
         rows: list = []
 
         def done(row):
+            trace = row.pop("traceback", None)
+            if trace and debugging():
+                console.file.write(trace)
             rows.append(row)
             k, name = len(rows), Path(row["input"]).name
             if row["status"] == "failed":
@@ -459,9 +467,14 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
     n_failed = sum(x["status"] == "failed" for x in rows)
     stdout.print(f"{len(rows) - n_failed} denoised, {n_failed} failed", highlight=False)
     if n_failed:
-        first = next(x for x in rows if x["status"] == "failed")
-        fail(f"{n_failed} of {len(rows)} meshes failed (nothing written for them); first: "
-             f"{Path(first['input']).name}: {first['reason']}")
+        bugs = [x for x in rows if x.get("bug")]
+        first = bugs[0] if bugs else next(x for x in rows if x["status"] == "failed")
+        line = f"{n_failed} of {len(rows)} meshes failed (nothing written for them); first: " \
+               f"{Path(first['input']).name}: {first['reason']}"
+        if bugs:  # a bug on one file: exit 1, as a single input's would
+            typer.echo(f"imd: bug: {line} ({BUG_HINT})", err=True)
+            raise typer.Exit(1)
+        fail(line)
 
 
 def _parallel(jobs: list, workers: int, done) -> None:
@@ -479,7 +492,7 @@ def _parallel(jobs: list, workers: int, done) -> None:
                 except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
                     j = futures[fut]
                     row = {"input": j["input"], "output": j["output"], "status": "failed", "notes": [],
-                           "reason": f"worker crashed: {type(e).__name__}: {e}", "seconds": 0.0}
+                           "reason": f"worker crashed: {describe_bug(e)}", "seconds": 0.0}
                 done(row)
         except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
             pool.shutdown(wait=False, cancel_futures=True)

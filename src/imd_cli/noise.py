@@ -36,7 +36,7 @@ def noise_command(
             try:
                 level = float(b)
             except ValueError:
-                raise ValueError(f"--noise must be a number or one of {', '.join(NOISE_LEVELS)}, got {b!r}") from None
+                raise UserError(f"--noise must be a number or one of {', '.join(NOISE_LEVELS)}, got {b!r}") from None
         check_output_path(inp, out, MESH_SUFFIXES)
         V, F = load_mesh(inp)
         sphparam.check_mesh(*sphparam.validate_mesh(V, F, orient=True)[:2])  # clear errors for bad meshes

@@ -8,6 +8,7 @@ import typer
 
 from ._common import (
     Stages,
+    UserError,
     check_distinct_outputs,
     check_output_path,
     choice,
@@ -43,7 +44,7 @@ def remesh_command(
         from sphparam.remesh import remesh
 
         if not 1 <= r <= 8:
-            raise ValueError(f"-r must be in 1..8, got {r}")
+            raise UserError(f"-r must be in 1..8, got {r}")
         check_output_path(inp, out, MESH_SUFFIXES)
         if report is not None:
             check_output_path(inp, report)

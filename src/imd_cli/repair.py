@@ -75,9 +75,9 @@ def repair_command(
             check_output_path(inp, report)
         check_distinct_outputs(**{"-o": out, "--report": report})
         if not 16 <= resolution <= 256:
-            raise ValueError(f"--resolution must be in 16..256, got {resolution}")
+            raise UserError(f"--resolution must be in 16..256, got {resolution}")
         if faces is not None and faces < 4:
-            raise ValueError(f"--faces must be >= 4, got {faces}")
+            raise UserError(f"--faces must be >= 4, got {faces}")
         if force and mode is Mode.holes:
             raise UserError("--force rebuilds through voxels: use it with --mode voxel or auto, not --mode holes")
         stages = Stages()

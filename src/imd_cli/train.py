@@ -10,35 +10,39 @@ import typer
 
 from ._common import UserError, check_device, check_output_folder, choice, removing_new_folder, user_errors
 
-#: imdnet.models.ARCHS / FEATURES and imdnet.training.LOSS_WEIGHTINGS (kept here so that --help imports no torch)
+#: imdnet.models.ARCHS, imdnet.training.LOSS_WEIGHTINGS and imdnet.data.samples.PARAM_SOURCES (kept here so that
+#: --help imports no torch; tests/test_cli.py checks they agree)
 ARCHS = ("cunet", "unet", "ae", "convnet")
-FEATURES = ("positions", "laplacian")
-LOSS_WEIGHTINGS = ("none", "relative", "sqrt")
+LOSS_WEIGHTINGS = ("none", "relative")
 PARAM_SOURCES = ("clean", "noisy")
 SPLITS = ("val", "train", "all")
+#: The option that sets each TrainConfig field whose name does not give it (``--`` + the name with dashes)
+_FLAGS = {"r": "-r", "noise_levels": "--noise"}
 
 
 def _levels(text: str) -> tuple[float, ...]:
     try:
         levels = tuple(float(x) for x in text.split(","))
     except ValueError:
-        raise ValueError(f"--noise must be comma-separated numbers, got {text!r}") from None
+        raise UserError(f"--noise must be comma-separated numbers, got {text!r}") from None
     if not levels or not all(math.isfinite(b) and b >= 0 for b in levels):
-        raise ValueError(f"--noise levels must be finite and >= 0, got {text!r}")
+        raise UserError(f"--noise levels must be finite and >= 0, got {text!r}")
     return levels
 
 
-def _check_numbers(**options) -> None:
-    """Refuse, in one line naming the option, a number outside its range: ``name=(value, low)`` asks for
-    ``value >= low``, or ``value > low`` when ``low`` is given as a string; a float must also be finite."""
-    for name, (value, low) in options.items():
-        flag = "--" + name.replace("_", "-") if len(name) > 1 else "-" + name
-        strict = isinstance(low, str)
-        bound = float(low) if strict else low
-        if isinstance(value, float) and not math.isfinite(value):
-            raise UserError(f"{flag} must be a finite number, got {value}")
-        if value < bound or (strict and value <= bound):
-            raise UserError(f"{flag} must be {'>' if strict else '>='} {low}, got {value}")
+def _config(**fields):
+    """The run's :class:`imdnet.training.TrainConfig`, which checks every value; a refused one is one line naming
+    the option (``--epochs must be >= 1, got 0``)."""
+    from imdnet.errors import ImdnetError
+    from imdnet.training import TrainConfig
+
+    try:
+        return TrainConfig(**fields)
+    except ImdnetError as e:
+        name, _, rest = str(e).partition(" ")
+        if name not in fields:
+            raise
+        raise UserError(f"{_FLAGS.get(name, '--' + name.replace('_', '-'))} {rest}") from None
 
 
 def train_command(
@@ -47,8 +51,6 @@ def train_command(
     r: int = typer.Option(6, "-r", "--level", help="Icosphere level of the training samples."),
     widths: str = typer.Option("28,44,71,114", "--widths", help="Regular features per level."),
     arch: str = typer.Option("cunet", "--arch", **choice("--arch", ARCHS), help="Architecture."),
-    features: str = typer.Option("positions", "--features", **choice("--features", FEATURES),
-                                 help="positions (paper) | laplacian (positions + their umbrella Laplacian)."),
     epochs: int = typer.Option(48, "--epochs"),
     batch_size: int = typer.Option(8, "--batch-size"),
     lr: float = typer.Option(4.5e-4, "--lr"),
@@ -56,8 +58,8 @@ def train_command(
     normal_weight: float = typer.Option(0.0, "--normal-weight", help="Weight β of an extra face-normal loss "
                                         "(≈ mean normal angle in radians; 0: the paper's loss)."),
     loss_weighting: str = typer.Option("none", "--loss-weighting", **choice("--loss-weighting", LOSS_WEIGHTINGS),
-                                       help="none (paper) | relative (each sample's loss / its noisy input's) | "
-                                            "sqrt (/ the square root of it)."),
+                                       help="none (paper) | relative (each sample's loss / its noisy input's: "
+                                            "low-noise samples weigh as much as high-noise ones)."),
     noise: str = typer.Option("0.1,0.2,0.5", "--noise", help="Noise levels b (σ = b · mean edge length)."),
     samples_per_shape: int = typer.Option(4, "--samples-per-shape"),
     seed: int = typer.Option(0, "--seed"),
@@ -81,40 +83,29 @@ def train_command(
 
     console = Console(stderr=True)  # progress; the result line goes to stdout
     with user_errors():
-        from imdnet.training import TrainConfig, train
+        from imdnet.training import train
 
         # every option is checked before anything is read or made: a refused run leaves no folder behind
-        _check_numbers(r=(r, 1), epochs=(epochs, 1), batch_size=(batch_size, 1), lr=(lr, "0"), alpha=(alpha, 0),
-                       normal_weight=(normal_weight, 0), samples_per_shape=(samples_per_shape, 1), seed=(seed, 0),
-                       max_steps_per_epoch=(max_steps, 0), snapshot_every=(snapshot_every, 0))
-        if r > 8:
-            raise UserError(f"-r must be in 1..8, got {r}")
-        check_device(device)
         try:
             w = tuple(int(x) for x in widths.split(","))
         except ValueError:
-            raise ValueError(f"--widths must be comma-separated integers, got {widths!r}") from None
-        if min(w) < 1:
-            raise UserError(f"--widths must be positive integers, got {widths!r}")
+            raise UserError(f"--widths must be comma-separated integers, got {widths!r}") from None
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        dev = f"cuda:{local}" if device == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1 else device
+        cfg = _config(data=str(data), out=str(out), r=r, widths=w, arch=arch, epochs=epochs, batch_size=batch_size,
+                      lr=lr, alpha=alpha, normal_weight=normal_weight, loss_weighting=loss_weighting,
+                      noise_levels=_levels(noise), samples_per_shape=samples_per_shape, seed=seed, device=dev,
+                      amp=amp, max_steps_per_epoch=max_steps, param_source=param_source,
+                      init=str(init) if init is not None else "", snapshot_every=snapshot_every,
+                      val_shapes=[n for n in val_shapes.split(",") if n])
+        check_device(device)
         if out.exists() and not out.is_dir():
             raise UserError(f"-o {out} is a file, expected a run folder (a new one, or a run's to --resume)")
         check_output_folder(out, "-o")
         if init is not None and not init.is_file():
             raise UserError(f"--init {init}: no such model file")
         if (out / "last" / "state.json").exists() and not resume:
-            raise ValueError(f"{out} already holds a run: pass --resume to continue it, or choose a new --out")
-        local = int(os.environ.get("LOCAL_RANK", "0"))
-        dev = f"cuda:{local}" if device == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1 else device
-        cfg = TrainConfig(data=str(data), out=str(out), r=r, widths=w, arch=arch, features=features,
-                          epochs=epochs,
-                          batch_size=batch_size, lr=lr, alpha=alpha, normal_weight=normal_weight,
-                          loss_weighting=loss_weighting,
-                          noise_levels=_levels(noise),
-                          samples_per_shape=samples_per_shape, seed=seed, device=dev, amp=amp,
-                          max_steps_per_epoch=max_steps, param_source=param_source,
-                          init=str(init) if init is not None else "", snapshot_every=snapshot_every,
-                          val_shapes=[n for n in val_shapes.split(",") if n])
-        cfg.model()  # the architecture's own checks (e.g. -r too small for the number of --widths)
+            raise UserError(f"{out} already holds a run: pass --resume to continue it, or choose a new --out")
 
         def progress(ev):
             if "val" in ev:
@@ -165,14 +156,14 @@ def eval_command(
         names = json.loads((data / "manifest.json").read_text())["shapes"] if (data / "manifest.json").is_file() \
             else None
         if names is None:
-            raise ValueError(f"{data}: not a dataset folder (manifest.json missing)")
+            raise UserError(f"{data}: not a dataset folder (manifest.json missing)")
         if split != "all":
             key = f"{split}_shapes"
             if key not in info:
-                raise ValueError(f"the model file does not record its {split} shapes; use --split all")
+                raise UserError(f"the model file does not record its {split} shapes; use --split all")
             names = [n for n in names if n in set(info[key])]
         if not names:
-            raise ValueError("no shapes to evaluate")
+            raise UserError("no shapes to evaluate")
         ds = DenoisingSamples([data / f"{n}.npz" for n in names], net.r, _levels(noise), samples_per_shape, seed,
                               True, fixed=True)
         res = evaluate(net, ds, icosphere.icosphere(net.r)[1], 10.0)

@@ -55,6 +55,40 @@ def test_build_is_deterministic_resumable_and_records_failures(tmp_path, tiny_da
     assert json.loads((out / "manifest.json").read_text())["failed"][0]["name"] == "torus"
 
 
+@pytest.mark.parametrize("error", ["unreadable", "unmappable", "internal", "bug"])
+def test_only_the_inputs_fault_is_a_failed_shape(tmp_path, monkeypatch, error):
+    """A file that cannot be read or a mesh that cannot be mapped is recorded as a failed shape (ShapeBuildError);
+    a broken invariant (InternalError) or a programming error stops the build instead of being blamed on the shape."""
+    import sphparam
+    from imdnet.data import ShapeBuildError, build_shape
+    from imdnet.errors import InternalError
+
+    path = tmp_path / "blob0.ply"
+    save_mesh(path, *blob(0, level=2))
+    raised = {"unmappable": sphparam.ParametrizationError("map folds: 3 faces with det <= 0", flips=3),
+              "internal": InternalError("refinement did not restore the connectivity"),
+              "bug": TypeError("unsupported operand")}
+    if error == "unreadable":
+        path.write_bytes(b"ply\nnot a mesh")
+    else:
+        def parametrize(*args, **kwargs):
+            raise raised[error]
+
+        monkeypatch.setattr(sphparam, "parametrize", parametrize)
+    if error in ("unreadable", "unmappable"):
+        with pytest.raises(ShapeBuildError, match="blob0.ply: "):
+            build_shape(path, tmp_path / "out.npz", r=2)
+        rows = build_dataset([path], tmp_path / "data", r=2)
+        assert [r["status"] for r in rows] == ["failed"]
+    else:
+        with pytest.raises(type(raised[error])) as info:
+            build_shape(path, tmp_path / "out.npz", r=2)
+        assert not isinstance(info.value, ShapeBuildError)
+        with pytest.raises(type(raised[error])):
+            build_dataset([path], tmp_path / "data", r=2)
+    assert not (tmp_path / "out.npz").exists()
+
+
 def test_a_shape_stored_with_another_spherical_map_is_rebuilt(tmp_path, monkeypatch):
     import imdnet.data.build as build
 

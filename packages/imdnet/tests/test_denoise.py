@@ -224,7 +224,10 @@ def test_from_pretrained_carries_its_metadata(tiny_model_file):
     again, info = load_default_model()  # the former loader: the same model and metadata, as a pair
     assert info == default.info and again.config() == default.config()
     other = from_pretrained(None, r=default.r + 1)
-    assert other.r == default.r + 1 and other.info["r_trained"] == default.r
+    assert default.info["r_trained"] == 5 and default.r == 6  # trained at r=5, stored at r=6 (docs/experiments.md)
+    assert other.r == default.r + 1 and other.info["r_trained"] == 5  # the level trained at, not the stored one
+    small = from_pretrained(tiny_model_file, r=3)
+    assert small.r == 3 and small.info == {"note": "untrained", "r_trained": 2}  # no r_trained stored: its r
 
 
 @pytest.mark.parametrize("call, error, match", [
@@ -241,3 +244,55 @@ def test_api_input_checks(tiny_model_file, call, error, match):
         call(V, F, tiny_model_file)
     with pytest.raises(TypeError, match="path must be a model file"):
         from_pretrained(3)
+
+
+def test_the_spherical_map_is_the_one_the_model_was_trained_with(tiny_model_file, tmp_path, monkeypatch):
+    """`run` parametrizes with the map in the model file's metadata (`imdnet.training.train` records it), and with
+    the Dirichlet map for a model that records none (the shipped default, the tiny model here)."""
+    from imdnet.checkpoint import load_model, save_model
+    from imdnet.denoise import from_pretrained
+
+    seen = []
+    real = sphparam.parametrize
+
+    def spy(*args, method="isometric", **kwargs):
+        seen.append(method)
+        return real(*args, method=method, **kwargs)
+
+    monkeypatch.setattr(sphparam, "parametrize", spy)
+    other = tmp_path / "authalic.safetensors"
+    save_model(other, IMDNet(r=2, widths=(2, 2)), {"parametrization": "authalic"})
+    V, F = blob(0)
+    for model in (tiny_model_file, other, from_pretrained(other), load_model(other)[0]):
+        run(V, F, model, transfer="normals", refine=0)
+    assert seen == ["dirichlet", "authalic", "authalic", "authalic"]
+
+
+def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, monkeypatch):
+    """`run(V, F, model, r=...)` with a loaded model re-instantiates its weights at that level; the copy keeps the
+    model's `.info` (so its recorded spherical map is still used) and `.source`, and names the level trained at."""
+    from imdnet.checkpoint import save_model
+    from imdnet.denoise import _model, from_pretrained
+
+    path = tmp_path / "authalic.safetensors"
+    save_model(path, IMDNet(r=2, widths=(2, 2)), {"parametrization": "authalic"})
+    loaded = from_pretrained(path)
+    copy = _model(loaded, "cpu", 3)
+    assert copy is not loaded and copy.r == 3
+    assert copy.info == {"parametrization": "authalic", "r_trained": 2} and copy.source == path
+    assert _model(copy, "cpu", 4).info["r_trained"] == 2  # a copy of a copy: still the level it was trained at
+    assert loaded.info == {"parametrization": "authalic"}  # the caller's model is not changed
+    assert _model(loaded, "cpu", 2) is loaded
+    assert _model(IMDNet(r=2, widths=(2, 2)), "cpu", 3).info == {"r_trained": 2}  # no metadata: none invented
+
+    seen = []
+    real = sphparam.parametrize
+
+    def spy(*args, method="isometric", **kwargs):
+        seen.append(method)
+        return real(*args, method=method, **kwargs)
+
+    monkeypatch.setattr(sphparam, "parametrize", spy)
+    V, F = blob(0)
+    res = run(V, F, loaded, r=3, transfer="normals", refine=0)
+    assert seen == ["authalic"] and res.icosphere_vertices.shape == (642, 3)

@@ -153,8 +153,10 @@ def test_strength_interpolates_the_table(content):
     T = STRENGTH_TABLE[content]
     for row in T:
         p = strength(float(row[0]), content)
-        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["sigma_p"], p["normal_iters"], p["rounds"], p["stop"]) \
-            == pytest.approx((row[1], row[2], row[3], row[4], int(row[5]), int(row[6]), row[7]), rel=1e-12)
+        assert (p["sigma_n"], p["decay"], p["sigma_g"], p["sigma_p"], p["normal_iters"], p["rounds"], p["stop"],
+                p["polish_sigma_n"], p["polish_iters"]) \
+            == pytest.approx((row[1], row[2], row[3], row[4], int(row[5]), int(row[6]), row[7], row[8], int(row[9])),
+                             rel=1e-12)
     b = float(T[:2, 0].mean())  # half way between the first two rows: widths through 1 / width², stop through 1 / stop
     mid = strength(b, content)
     assert mid["sigma_n"] == pytest.approx(np.mean(T[:2, 1] ** -2.0) ** -0.5)
@@ -295,6 +297,8 @@ def test_guided_filter_is_deterministic_and_leaves_its_inputs(part):
     ({"decay": 0.0}, "decay must be finite and > 0"),
     ({"sigma_n_min": -1.0}, "sigma_n_min must be finite and > 0"),
     ({"noise": 0.2, "stop": 0.0}, "stop must be finite and > 0"),
+    ({"polish_sigma_n": 0.0}, "polish_sigma_n must be finite and > 0"),
+    ({"polish_iters": -1}, "polish_iters must be >= 0"),
 ])
 def test_guided_filter_rejects_bad_parameters(kwargs, message):
     V, F = icosphere.icosphere(1)
@@ -348,3 +352,19 @@ def test_rounds_repeat_the_filter_from_the_moved_mesh():
     assert np.array_equal(guided_filter(noisy, F, G, **params, rounds=0).vertices, noisy)
     with pytest.raises(ValueError, match="rounds must be >= 0"):
         guided_filter(noisy, F, G, **params, rounds=-1)
+
+
+def test_the_polish_round_is_a_round_with_a_constant_width_and_no_patch_term():
+    V, F = cad_shape(1, n_vertices=1500)
+    noisy = gaussian_normal_noise(V, F, 0.4, seed=2)
+    G = per_face_normals(V, F)
+    patch = {"sigma_n": np.inf, "sigma_g": np.inf, "sigma_p": 0.25, "normal_iters": 8}
+    first = guided_filter(noisy, F, G, **patch).vertices
+    polished = guided_filter(noisy, F, G, **patch, polish_sigma_n=0.35, polish_iters=6)
+    plain = guided_filter(first, F, G, sigma_n=0.35, sigma_n_min=0.35, sigma_g=np.inf, normal_iters=6)
+    np.testing.assert_allclose(polished.vertices, plain.vertices, atol=1e-12)
+    assert polished.normal_iters == 14
+    # without polish iterations the width does nothing; after a stopping rule has ended the filter, no polish
+    np.testing.assert_array_equal(guided_filter(noisy, F, G, **patch, polish_sigma_n=0.35).vertices, first)
+    stopped = guided_filter(noisy, F, G, **patch, noise=0.4, stop=1e-6, polish_sigma_n=0.35, polish_iters=6)
+    assert stopped.normal_iters == 1

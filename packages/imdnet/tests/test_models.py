@@ -1,6 +1,5 @@
 """IMD-Net: parameter counts of the paper, exact equivariance, translation/scale invariance, shapes."""
 
-import numpy as np
 import pytest
 import torch
 
@@ -41,12 +40,12 @@ def _randomised(net, seed=0):
     return net
 
 
-@pytest.mark.parametrize("arch, features", [("cunet", "positions"), ("unet", "positions"), ("cunet", "laplacian")])
+@pytest.mark.parametrize("arch", ["cunet", "unet"])
 @pytest.mark.parametrize("train_mode", [False, True])
-def test_whole_network_is_equivariant_under_the_60_grid_rotations(arch, features, train_mode):
+def test_whole_network_is_equivariant_under_the_60_grid_rotations(arch, train_mode):
     """Rotating the sphere domain (a vertex permutation) permutes the output the same way, float64."""
     r = 3
-    net = _randomised(IMDNet(r=r, widths=(4, 5, 6), arch=arch, features=features).double()).train(train_mode)
+    net = _randomised(IMDNet(r=r, widths=(4, 5, 6), arch=arch).double()).train(train_mode)
     group = icosphere.rotation_group(r)
     V, _ = icosphere.icosphere(r)
     g = torch.Generator().manual_seed(1)
@@ -89,10 +88,9 @@ def test_skipped_pentagon_policies_change_nothing(arch, train_mode):
     assert (net(x) - y1).abs().max() > 1e-9
 
 
-@pytest.mark.parametrize("features", ["positions", "laplacian"])
-def test_invariant_to_translation_and_uniform_scale(features):
+def test_invariant_to_translation_and_uniform_scale():
     r = 2
-    net = _randomised(IMDNet(r=r, widths=(4, 6), features=features).double()).eval()
+    net = _randomised(IMDNet(r=r, widths=(4, 6)).double()).eval()
     V, _ = icosphere.icosphere(r)
     x = torch.tensor(V)[None] * torch.tensor([1.5, 1.0, 0.7], dtype=torch.float64)
     y = net(x)
@@ -116,8 +114,9 @@ def test_float32_equivariance_loose():
     ({"arch": "resnet"}, "arch"),
     ({"r": 2, "widths": (4, 5, 6, 7)}, "too small"),
     ({"widths": (4, 0)}, "positive"),
+    ({"widths": (4, 2.5)}, "positive integers"),
+    ({"widths": "4,6"}, "positive integers"),
     ({"in_channels": 2}, "in_channels"),
-    ({"features": "normals"}, "features"),
 ])
 def test_bad_configs(kwargs, match):
     args = {"r": 3, "widths": (4, 6), **kwargs}
@@ -125,28 +124,12 @@ def test_bad_configs(kwargs, match):
         IMDNet(**args)
 
 
-def test_laplacian_feature_matches_a_loop_over_the_one_rings():
-    r = 2
-    net = IMDNet(r=r, widths=(4, 6), features="laplacian").double()
-    V, F = icosphere.icosphere(r)
-    g = torch.Generator().manual_seed(3)
-    x = torch.tensor(V)[None] * (1 + 0.05 * torch.randn(2, len(V), 1, generator=g, dtype=torch.float64))
-    got = net.laplacian(x)
-    # reference from the faces (not the one-ring table): neighbours = vertices sharing an edge
-    adj = [set() for _ in V]
-    for a, b, c in F:
-        for u, v in ((a, b), (b, c), (c, a)):
-            adj[u].add(int(v))
-            adj[v].add(int(u))
-    for k in range(2):
-        xk = x[k].numpy()
-        lens = [np.linalg.norm(xk[i] - xk[j]) for i in range(len(V)) for j in adj[i]]
-        edge = np.mean(lens)
-        want = np.stack([xk[i] - xk[sorted(adj[i])].mean(axis=0) for i in range(len(V))]) / edge
-        np.testing.assert_allclose(got[k].numpy(), want, rtol=1e-12, atol=1e-12)
-    # the same model config round-trips, and the identity at init still holds
-    assert net.config()["features"] == "laplacian"
-    torch.testing.assert_close(net(x), x)
+def test_the_removed_features_option_is_no_argument():
+    """``features="laplacian"`` was tried and removed (docs/experiments.md); model files that record
+    ``features="positions"`` still load (imdnet.checkpoint; test_training.py)."""
+    with pytest.raises(TypeError, match="features"):
+        IMDNet(r=2, widths=(4, 6), features="positions")
+    assert "features" not in IMDNet(r=2, widths=(4, 6)).config()
 
 
 def test_bad_input_shape():

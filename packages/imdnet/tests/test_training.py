@@ -90,10 +90,6 @@ def test_relative_loss_weighting_is_each_samples_loss_over_its_inputs():
     assert float(_weighted_loss(pred, noisy, clean, topo, relative)) == pytest.approx(want, rel=1e-12)
     # the identity scores exactly 1 whatever the noise magnitudes (a 1e-3 sample weighs as much as a 1e-1 one)
     assert float(_weighted_loss(noisy, noisy, clean, topo, relative)) == pytest.approx(1.0, rel=1e-12)
-    sqrt = TrainConfig(data="", out="", loss_weighting="sqrt")
-    want = sum(float(total_loss(p, c, faces).total / total_loss(x, c, faces).total.sqrt())
-               for p, x, c in zip(pred, noisy, clean)) / 3
-    assert float(_weighted_loss(pred, noisy, clean, topo, sqrt)) == pytest.approx(want, rel=1e-12)
     paper = TrainConfig(data="", out="")
     assert float(_weighted_loss(pred, noisy, clean, topo, paper)) == pytest.approx(
         float(total_loss(pred, clean, faces).total), rel=1e-12)
@@ -102,6 +98,116 @@ def test_relative_loss_weighting_is_each_samples_loss_over_its_inputs():
     p = pred.clone().requires_grad_(True)
     _weighted_loss(p, x, clean, topo, relative).backward()
     assert x.grad is None and p.grad is not None and torch.isfinite(p.grad).all()
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("r", 0, "r must be >= 1, got 0"),
+    ("r", 9, "r must be in 1..8, got 9"),
+    ("r", 2.0, "r must be an integer"),
+    ("widths", (4, 0), "widths must be positive integers"),
+    ("widths", "4,6", "widths must be positive integers"),
+    ("arch", "transformer", "arch must be one of cunet, unet, ae, convnet, got 'transformer'"),
+    ("epochs", 0, "epochs must be >= 1, got 0"),
+    ("batch_size", True, "batch_size must be an integer"),
+    ("lr", 0.0, "lr must be > 0, got 0.0"),
+    ("lr", float("nan"), "lr must be a finite number, got nan"),
+    ("alpha", -1.0, "alpha must be >= 0, got -1.0"),
+    ("normal_weight", float("inf"), "normal_weight must be a finite number"),
+    ("seed", -1, "seed must be >= 0"),
+    ("noise_levels", (0.1, -0.2), "noise_levels must be >= 0, got -0.2"),
+    ("noise_levels", (), "noise_levels must hold at least one"),
+    ("val_fraction", 1.0, "val_fraction must be in [0, 1)"),
+    ("param_source", "dirty", "param_source must be one of clean, noisy, got 'dirty'"),
+    ("loss_weighting", "foo", "loss_weighting must be one of none, relative, got 'foo'"),
+    ("loss_weighting", "sqrt", "loss_weighting='sqrt' was removed"),
+    ("max_steps_per_epoch", -1, "max_steps_per_epoch must be >= 0"),
+    ("snapshot_every", 1.5, "snapshot_every must be an integer"),
+    ("rotate", 1, "rotate must be True or False"),
+    ("val_shapes", "b0,b1", "val_shapes must be a list of shape names"),
+    ("data", None, "data must be a path"),
+])
+def test_config_is_checked_when_it_is_made(field, value, message):
+    """One validation, naming the field: the CLI turns the name into its option (tests/test_hostile.py)."""
+    from imdnet.errors import ImdnetError
+
+    with pytest.raises(ImdnetError) as err:
+        TrainConfig(**{"data": "DATA", "out": "RUN", field: value})
+    assert str(err.value).startswith(message), str(err.value)
+
+
+def test_config_types_list_the_valid_values():
+    """The Literal types are the lists of valid values (the CLI's choices, tests/test_cli.py)."""
+    import typing
+
+    from imdnet.models import ARCHS
+    from imdnet.training import LOSS_WEIGHTINGS
+
+    hints = typing.get_type_hints(TrainConfig)
+    assert typing.get_args(hints["arch"]) == ARCHS and typing.get_args(hints["loss_weighting"]) == LOSS_WEIGHTINGS
+    assert LOSS_WEIGHTINGS == ("none", "relative")
+    cfg = TrainConfig(data=Path("DATA"), out=Path("RUN"), widths=[16, 24], noise_levels=[0, 1])
+    assert (cfg.data, cfg.widths, cfg.noise_levels) == ("DATA", (16, 24), (0.0, 1.0))
+    assert "features" not in json.dumps(vars(cfg)) and "workers" not in vars(cfg)
+
+
+def test_model_files_record_the_spherical_map(tiny_dataset, tmp_path):
+    """Every model file written by a run records its data's map, what inference parametrizes with."""
+    from imdnet.checkpoint import model_parametrization
+    from imdnet.data import PARAMETRIZATION
+
+    train(_cfg(tiny_dataset, tmp_path / "run", epochs=1, snapshot_every=1))
+    for path in (tmp_path / "run" / "best.safetensors", tmp_path / "run" / "epochs" / "epoch_0000.safetensors"):
+        model, info = load_model(path)
+        assert info["parametrization"] == PARAMETRIZATION and model.info is info
+        assert model_parametrization(model) == PARAMETRIZATION
+    # a model file without the key (the shipped default's form) was made with the Dirichlet map
+    save_model(tmp_path / "old.safetensors", IMDNet(r=2, widths=(4, 6)), {"epoch": 3})
+    assert model_parametrization(load_model(tmp_path / "old.safetensors")[0]) == "dirichlet"
+    assert model_parametrization(IMDNet(r=2, widths=(4, 6))) == "dirichlet"  # no metadata at all
+    save_model(tmp_path / "bad.safetensors", IMDNet(r=2, widths=(4, 6)), {"parametrization": "tutte"})
+    with pytest.raises(ModelFileError, match="unknown spherical map 'tutte'"):
+        load_model(tmp_path / "bad.safetensors")
+
+
+def _with_old_config(path: Path, **config) -> None:
+    """Rewrite a model file's stored constructor config as a file written before an option was removed."""
+    from imdnet.io import load_weights, save_weights
+
+    tensors, meta = load_weights(path)
+    save_weights(path, tensors, {**meta, "config": {**meta["config"], **config}})
+
+
+@pytest.mark.parametrize("features", ["positions", "laplacian"])
+def test_a_model_file_from_before_features_was_removed(tmp_path, features):
+    """The shipped default records ``features="positions"`` and loads; a ``"laplacian"`` model cannot."""
+    path = tmp_path / "m.safetensors"
+    save_model(path, IMDNet(r=2, widths=(4, 6)))
+    _with_old_config(path, features=features)
+    if features == "positions":
+        model, _ = load_model(path)
+        assert model.config() == IMDNet(r=2, widths=(4, 6)).config()
+    else:
+        with pytest.raises(ModelFileError, match="features='laplacian', an option that was removed"):
+            load_model(path)
+
+
+def test_a_run_started_before_options_were_removed_resumes(tiny_dataset, tmp_path):
+    """A run's state.json and checkpoint from before ``features`` / ``workers`` were removed (its config holds
+    them) resumes like any other; one trained with ``features="laplacian"`` is refused in one line."""
+    run = tmp_path / "run"
+    train(_cfg(tiny_dataset, run, epochs=1, loss_weighting="relative"))
+    state_file = run / "last" / "state.json"
+    state = json.loads(state_file.read_text())
+    state["config"].update(features="positions", workers=0)
+    state_file.write_text(json.dumps(state))
+    for model_file in (run / "last").glob("model*.safetensors"):
+        _with_old_config(model_file, features="positions")
+    resumed = train(_cfg(tiny_dataset, run, epochs=2, loss_weighting="relative"), resume=True)
+    assert resumed["epoch"] == 1 and len(resumed["history"]) == 2
+    state["config"]["features"] = "laplacian"
+    state_file.write_text(json.dumps(resumed | {"config": state["config"]}))
+    with pytest.raises(ValueError, match="features=laplacian, an input option that was removed"):
+        train(_cfg(tiny_dataset, run, epochs=3, loss_weighting="relative"), resume=True)
 
 
 def test_resume_with_other_settings_is_refused(tiny_dataset, tmp_path):
@@ -117,11 +223,12 @@ def test_init_starts_from_another_models_weights_at_another_level(tiny_dataset, 
         for p in source.parameters():
             p.normal_()
     save_model(tmp_path / "source.safetensors", source)
-    train(_cfg(tiny_dataset, tmp_path / "run", epochs=1, lr=0.0, init=str(tmp_path / "source.safetensors")))
+    # Adam moves each weight by about lr: 1e-30 leaves these N(0, 1) weights exactly as they were
+    train(_cfg(tiny_dataset, tmp_path / "run", epochs=1, lr=1e-30, init=str(tmp_path / "source.safetensors")))
     tuned, _ = load_model(tmp_path / "run" / "last")
     assert tuned.r == 2
     for (k, x), (_, y) in zip(source.named_parameters(), tuned.named_parameters()):
-        torch.testing.assert_close(x, y, rtol=0, atol=0, msg=k)  # lr 0: the run kept the initial weights
+        torch.testing.assert_close(x, y, rtol=0, atol=0, msg=k)  # the run started from the initial weights
     save_model(tmp_path / "other.safetensors", IMDNet(r=3, widths=(4, 8)))
     with pytest.raises(ModelFileError, match="widths"):
         train(_cfg(tiny_dataset, tmp_path / "run2", epochs=1, init=str(tmp_path / "other.safetensors")))

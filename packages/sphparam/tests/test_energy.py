@@ -8,7 +8,7 @@ import pytest
 from sphparam import _kernels as K
 from sphparam.testing import icosphere, star
 
-SD = np.array([1.0, 1.0, 0.0])  # the symmetric Dirichlet weights
+SD = np.array([1.0, 1.0])  # the symmetric Dirichlet weights
 
 
 def _unit(x):
@@ -39,7 +39,7 @@ def _random_face_once(rng, big):
 
 
 def _reference_energy(a, b, c, rest, wsd, warea, k2):
-    """Written from the formula: E = A (wsd0 |J|^2 + st (wsd1 |J^-1|^2 + wsd2 |J^-1|^4) + warea k2 (r + 1/r)),
+    """Written from the formula: E = A (wsd0 |J|^2 + st wsd1 |J^-1|^2 + warea k2 (r + 1/r)),
     r = (k2 A / Omega)^2, |J|^2 = T, |J^-1|^2 = T r."""
     A, wa, wb, wc, st = rest
     det = np.dot(a, np.cross(b, c))
@@ -47,7 +47,7 @@ def _reference_energy(a, b, c, rest, wsd, warea, k2):
     T = wa * np.sum((c - b) ** 2) + wb * np.sum((a - c) ** 2) + wc * np.sum((b - a) ** 2)
     r = (k2 * A / om) ** 2
     u = T * r  # |J^-1|^2
-    E = A * (wsd[0] * T + st * (wsd[1] * u + wsd[2] * u**2) + warea * k2 * (r + 1 / r))
+    E = A * (wsd[0] * T + st * wsd[1] * u + warea * k2 * (r + 1 / r))
     return E + A * K.BETA * _reference_barrier(a, b, c, om)
 
 
@@ -63,8 +63,7 @@ def _reference_barrier(a, b, c, om):
 
 
 @pytest.mark.parametrize("big", [False, True], ids=["small", "big"])
-@pytest.mark.parametrize("weights", [((1.0, 1.0, 0.0), 0.0), ((0.1, 0.1, 0.0), 1.0), ((0.0, 0.0, 0.0), 1.0),
-                                     ((0.05, 1.0, 0.0), 0.0), ((0.05, 1.0, 0.3), 0.0)])
+@pytest.mark.parametrize("weights", [((1.0, 1.0), 0.0), ((0.1, 0.1), 1.0), ((0.0, 0.0), 1.0), ((0.05, 1.0), 0.0)])
 def test_gradient_matches_finite_differences(weights, big):
     wsd, warea = np.array(weights[0]), weights[1]
     rng = np.random.default_rng(0)
@@ -129,15 +128,23 @@ def test_total_energy_matches_reference_and_ring_energies():
     assert rings == pytest.approx(3 * total, rel=1e-12)
 
 
-@pytest.mark.parametrize("newton", [False, True])
-def test_vertex_steps_decrease_energy_and_never_fold(newton):
+@pytest.mark.parametrize("step", ["newton sweeps", "gradient steps"])
+def test_vertex_steps_decrease_energy_and_never_fold(step):
+    """The projected-Newton sweeps of the optimisation, and the gradient step that places inserted vertices (and
+    that a Newton step falls back to)."""
     V, F = star(level=2)
     S = np.ascontiguousarray(V / np.linalg.norm(V, axis=1, keepdims=True))
     vf, nvf, rest = _setup(V, F, S)
     alive = np.ones(len(F), dtype=bool)
     E0 = K.total_energy(S, F, alive, rest, SD, 0.0, 1.0)
     tau = np.full(len(V), 0.05)
-    K.sweeps(5, S, F, vf, nvf, np.ones(len(V), dtype=bool), rest, SD, 0.0, 1.0, tau, 0.0, newton)
+    if step == "newton sweeps":
+        K.sweeps(5, S, F, vf, nvf, np.ones(len(V), dtype=bool), rest, SD, 0.0, 1.0, tau, 0.0)
+    else:
+        g = np.zeros(3)
+        for _ in range(5):
+            for v in range(len(V)):
+                K.step_vertex(v, S, F, vf, nvf, rest, SD, 0.0, 1.0, tau, g)
     E1 = K.total_energy(S, F, alive, rest, SD, 0.0, 1.0)
     assert E1 < 0.9 * E0
     det = np.einsum("ij,ij->i", S[F[:, 0]], np.cross(S[F[:, 1]], S[F[:, 2]]))

@@ -13,6 +13,7 @@ torch.Size([2, 1, 1, 5, 8, 16])
 
 from .atlas import from_atlas, to_atlas
 from .conv import R2R, R2S, S2R, S2S, IcoConv
+from .errors import IcoconvError, InternalError
 from .norm import IcoBatchNorm, IcoLayerNorm
 from .pad import IcoPad
 from .pool import IcoPool, OrientationPool
@@ -28,6 +29,8 @@ __all__ = [
     "IcoPad",
     "IcoPool",
     "IcoUpsample",
+    "IcoconvError",
+    "InternalError",
     "OrientationPool",
     "R2R",
     "R2S",

@@ -6,6 +6,8 @@ import numbers
 
 import torch
 
+from .errors import IcoconvError
+
 __all__ = ["KINDS", "check_kind", "check_level", "check_positive_int", "check_choice", "check_field", "orientations"]
 
 #: Number of orientation channels ``R`` of each field kind.
@@ -17,7 +19,7 @@ def check_kind(kind: object, name: str = "kind") -> str:
     if not isinstance(kind, str):
         raise TypeError(f"{name} must be 'scalar' or 'regular', got {type(kind).__name__}")
     if kind not in KINDS:
-        raise ValueError(f"{name} must be 'scalar' or 'regular', got {kind!r}")
+        raise IcoconvError(f"{name} must be 'scalar' or 'regular', got {kind!r}")
     return kind
 
 
@@ -31,7 +33,7 @@ def check_positive_int(value: object, name: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be an int, got {type(value).__name__}")
     if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+        raise IcoconvError(f"{name} must be >= {minimum}, got {value}")
     return int(value)
 
 
@@ -40,14 +42,14 @@ def check_level(r: object, name: str = "r", minimum: int = 1, maximum: int = 10)
     if isinstance(r, bool) or not isinstance(r, numbers.Integral):
         raise TypeError(f"{name} must be an int subdivision level, got {type(r).__name__}")
     if not minimum <= r <= maximum:
-        raise ValueError(f"{name} must be in {minimum}..{maximum} here, got {r}")
+        raise IcoconvError(f"{name} must be in {minimum}..{maximum} here, got {r}")
     return int(r)
 
 
 def check_choice(value: object, name: str, choices: tuple) -> object:
     """Return ``value`` after checking it is one of ``choices``."""
     if value not in choices:
-        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+        raise IcoconvError(f"{name} must be one of {choices}, got {value!r}")
     return value
 
 
@@ -59,7 +61,7 @@ def check_field(x: object, name: str, r: int | None = None, kind: str | None = N
     ------
     TypeError
         If ``x`` is not a floating-point tensor.
-    ValueError
+    IcoconvError
         If the shape does not match (the message gives the expected and the actual shape).
     """
     if not isinstance(x, torch.Tensor):
@@ -78,5 +80,5 @@ def check_field(x: object, name: str, r: int | None = None, kind: str | None = N
                or (H is None and W_ != 2 * H_))
     if bad:
         shown = "(" + ", ".join(str(e) for e in expect) + ")"
-        raise ValueError(f"{name} must be a {shown} atlas tensor, got {tuple(x.shape)}")
+        raise IcoconvError(f"{name} must be a {shown} atlas tensor, got {tuple(x.shape)}")
     return x

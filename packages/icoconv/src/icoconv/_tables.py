@@ -11,6 +11,8 @@ import numpy as np
 
 from icosphere import LATTICE_DIRECTIONS, atlas_shape, neighbors, padded_index, pentagon_mask, vertex_to_pixel
 
+from .errors import IcoconvError
+
 #: 3×3 tap index ``p = 3·(dh+1) + (dw+1)`` of lattice direction ``e_d`` (counter-clockwise from +w).
 RING_TAPS = tuple(int(3 * (dh + 1) + (dw + 1)) for dh, dw in LATTICE_DIRECTIONS)  # (5, 8, 7, 3, 0, 1)
 CENTRE_TAP = 4
@@ -80,7 +82,7 @@ def vertex_tables(r: int) -> dict[str, np.ndarray]:
     pent = np.flatnonzero(pentagon_mask(r))  # 10 pixels then N, S
     ring = neighbors(r)[pent, :5]
     if (ring < 0).any() or pentagon_mask(r)[ring].any():
-        raise ValueError(f"level {r} is too coarse: pentagon neighbours must be ordinary pixels (r >= 1)")
+        raise IcoconvError(f"level {r} is too coarse: pentagon neighbours must be ordinary pixels (r >= 1)")
     return {
         "pent_chw": _readonly(np.ascontiguousarray(vtp[pent[:10]].T)),
         "ring_chw": _readonly(np.ascontiguousarray(np.moveaxis(vtp[ring], -1, 0))),

@@ -7,6 +7,7 @@ import torch
 from icosphere import atlas_shape, n_vertices, neighbors
 
 from ._checks import check_field, check_level
+from .errors import IcoconvError
 
 __all__ = ["to_atlas", "from_atlas"]
 
@@ -37,7 +38,7 @@ def to_atlas(x: torch.Tensor, r: int) -> torch.Tensor:
         raise TypeError(f"x must be a torch.Tensor, got {type(x).__name__}")
     nv = n_vertices(r)
     if x.ndim != 3 or x.shape[2] != nv:
-        raise ValueError(f"x must be (B, C, {nv}) per-vertex values at level {r}, got {tuple(x.shape)}")
+        raise IcoconvError(f"x must be (B, C, {nv}) per-vertex values at level {r}, got {tuple(x.shape)}")
     C5, H, W = atlas_shape(r)
     return x[:, :, : nv - 2].reshape(x.shape[0], x.shape[1], 1, C5, H, W)
 

@@ -26,6 +26,7 @@ from icosphere import atlas_shape, pentagon_mask, rotation_group
 
 from ._checks import check_field, check_kind, check_level, check_positive_int, orientations
 from ._tables import vertex_tables
+from .errors import IcoconvError
 
 __all__ = ["rotate", "equivariance_error", "assert_equivariant", "non_vertex_mask", "DEFAULT_TOLERANCE"]
 
@@ -77,7 +78,7 @@ def rotate(x: torch.Tensor, g: int, r: int, kind: str) -> torch.Tensor:
     kind = check_kind(kind)
     check_field(x, "x", r, kind)
     if isinstance(g, bool) or not isinstance(g, numbers.Integral) or not 0 <= g < 60:
-        raise ValueError(f"g must be an int in 0..59, got {g!r}")
+        raise IcoconvError(f"g must be an int in 0..59, got {g!r}")
     B, C, R = x.shape[:3]
     n_pix = x.shape[3] * x.shape[4] * x.shape[5]
     gather, pent_tgt, pent_src = (torch.tensor(a, device=x.device) for a in _rotation_tables(r, int(g), R))
@@ -115,7 +116,7 @@ def _infer_in_channels(module: nn.Module) -> int:
         c = getattr(m, "channels", None)
         if isinstance(c, int):
             return c
-    raise ValueError("cannot infer the input channels of module: pass in_channels=")
+    raise IcoconvError("cannot infer the input channels of module: pass in_channels=")
 
 
 def equivariance_error(module: nn.Module, r: int, in_kind: str, out_kind: str, dtype: torch.dtype = torch.float64,
@@ -157,7 +158,7 @@ def equivariance_error(module: nn.Module, r: int, in_kind: str, out_kind: str, d
     in_kind, out_kind = check_kind(in_kind, "in_kind"), check_kind(out_kind, "out_kind")
     n_rotations = check_positive_int(n_rotations, "n_rotations")
     if n_rotations > 60:
-        raise ValueError(f"n_rotations must be in 1..60, got {n_rotations}")
+        raise IcoconvError(f"n_rotations must be in 1..60, got {n_rotations}")
     if not isinstance(module, nn.Module):
         raise TypeError(f"module must be an nn.Module, got {type(module).__name__}")
     cin = _infer_in_channels(module) if in_channels is None else check_positive_int(in_channels, "in_channels")

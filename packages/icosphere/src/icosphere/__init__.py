@@ -22,6 +22,7 @@ from .atlas import (
 )
 from .dual import DualCells, dual_cells, spherical_triangle_area, vertex_areas
 from .edges import edges
+from .errors import IcosphereError, InternalError
 from .grid import icosphere
 from .neighbors import lattice_neighbors, neighbors, pentagon_mask
 from .nesting import coarsen_index
@@ -32,6 +33,8 @@ __version__ = "0.1.0"
 __all__ = [
     "LATTICE_DIRECTIONS",
     "DualCells",
+    "IcosphereError",
+    "InternalError",
     "RotationGroup",
     "atlas_shape",
     "coarsen_index",

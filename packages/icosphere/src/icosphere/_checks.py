@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numbers
 
+from .errors import IcosphereError
+
 MAX_LEVEL = 10
 
 
@@ -14,14 +16,14 @@ def check_level(r: object, name: str = "r") -> int:
     ------
     TypeError
         If ``r`` is not an integer (bools are refused too).
-    ValueError
+    IcosphereError
         If ``r`` is negative or larger than ``MAX_LEVEL``.
     """
     if isinstance(r, bool) or not isinstance(r, numbers.Integral):
         raise TypeError(f"{name} must be an int subdivision level, got {type(r).__name__}")
     r = int(r)
     if not 0 <= r <= MAX_LEVEL:
-        raise ValueError(f"{name} must be in 0..{MAX_LEVEL}, got {r}")
+        raise IcosphereError(f"{name} must be in 0..{MAX_LEVEL}, got {r}")
     return r
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from ._checks import check_level, readonly
 from .atlas import atlas_shape, pixel_to_vertex
+from .errors import IcosphereError
 
 __all__ = ["coarsen_index"]
 
@@ -36,7 +37,7 @@ def coarsen_index(r: int) -> np.ndarray:
     """
     r = check_level(r)
     if r == 0:
-        raise ValueError("coarsen_index needs a fine level r >= 1, got 0")
+        raise IcosphereError("coarsen_index needs a fine level r >= 1, got 0")
     C, H, W = atlas_shape(r)
     fine_pix = pixel_to_vertex(r)[:, ::2, ::2].ravel()
     poles = np.array([C * H * W, C * H * W + 1], dtype=np.int64)

@@ -9,6 +9,7 @@ import numpy as np
 
 from ._checks import check_level, readonly
 from .atlas import LATTICE_DIRECTIONS, atlas_shape, padded_index, vertex_to_pixel
+from .errors import InternalError
 from .grid import icosphere
 from .neighbors import lattice_neighbors, neighbors, pentagon_mask
 from .nesting import coarsen_index
@@ -107,7 +108,7 @@ def _perm_gauge(r: int) -> tuple[np.ndarray, np.ndarray]:
         d = np.linalg.norm(RV[:, :, None, :] - V[None, None], axis=-1)
         perm = d.argmin(axis=2)
         if not np.all(np.take_along_axis(d, perm[..., None], 2) < 1e-9):
-            raise RuntimeError("rotation group does not map the icosahedron onto itself")
+            raise InternalError("rotation group does not map the icosahedron onto itself")
         return readonly(perm.astype(np.int32)), readonly(np.zeros((60, 12), dtype=np.int8))
     P_c, D_c = _perm_gauge(r - 1)  # int32 / int8 internally: this is memory-bound work
     C, H, W = atlas_shape(r)

@@ -34,6 +34,12 @@ _SOURCES = {
     "angular_error": "imdnet.metrics",
     "distance_error": "imdnet.metrics",
     "IMDNet": "imdnet.models",
+    "ImdnetError": "imdnet.errors",
+    "InternalError": "imdnet.errors",
+    "ModelFileError": "imdnet.errors",
+    "ShapeBuildError": "imdnet.errors",
+    "StaleRunError": "imdnet.errors",
+    "TrainingError": "imdnet.errors",
     "NOISE_LEVELS": "imdnet.noise",
     "gaussian_normal_noise": "imdnet.noise",
     "impulsive_noise": "imdnet.noise",
@@ -43,7 +49,13 @@ _SOURCES = {
 __all__ = [
     "DEFAULT_MODEL",
     "IMDNet",
+    "ImdnetError",
+    "InternalError",
+    "ModelFileError",
     "NOISE_LEVELS",
+    "ShapeBuildError",
+    "StaleRunError",
+    "TrainingError",
     "angular_error",
     "curvature_loss",
     "denoise",
@@ -62,6 +74,7 @@ __all__ = [
 
 if TYPE_CHECKING:  # what type checkers and IDEs see: the names as eager imports
     from imdnet.denoise import DEFAULT_MODEL, denoise, denoise_icosphere, from_pretrained, load_default_model
+    from imdnet.errors import ImdnetError, InternalError, ModelFileError, ShapeBuildError, StaleRunError, TrainingError
     from imdnet.losses import curvature_loss, edge_mean_curvature, edge_topology, position_loss, total_loss
     from imdnet.metrics import angular_error, distance_error
     from imdnet.models import IMDNet

@@ -15,12 +15,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from imdnet.errors import ImdnetError, StaleRunError
+
 __all__ = ["subdivision_study", "parametrization_study", "activation_bytes", "widths_for_parameters",
            "training_study", "StaleRunError"]
-
-
-class StaleRunError(ValueError):
-    """A variant folder holds a run made with other settings (steps, seed, data)."""
 
 
 def subdivision_study(meshes, levels=(5, 6, 7), n_samples: int = 50_000, seed: int = 0) -> list[dict]:
@@ -166,7 +164,7 @@ def widths_for_parameters(depth: int, target: int, ratio: float = 1.6, arch: str
     from imdnet.models import IMDNet
 
     if depth < 0 or target < 1:
-        raise ValueError(f"depth must be >= 0 and target >= 1, got {depth}, {target}")
+        raise ImdnetError(f"depth must be >= 0 and target >= 1, got {depth}, {target}")
     r_model = max(int(r), depth + 1)
 
     def count(w0):
@@ -213,11 +211,11 @@ def training_study(dataset: Path, out: Path, variants: dict, steps: int, r: int,
     from imdnet.training import TrainConfig, _dataset_files, train
 
     if int(steps) < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
+        raise ImdnetError(f"steps must be >= 1, got {steps}")
     files = _dataset_files(TrainConfig(data=str(dataset), out=str(out)))
     train_names, val_names = split_shapes([f.stem for f in files], 0.2, seed)
     if not train_names or not val_names:
-        raise ValueError(f"{dataset}: needs at least 2 shapes (training and validation), got {len(files)}")
+        raise ImdnetError(f"{dataset}: needs at least 2 shapes (training and validation), got {len(files)}")
     per_shape = max(1, math.ceil(8 * steps / max(len(train_names), 1)))
     rows = []
     for name, spec in variants.items():

@@ -27,6 +27,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["METHODS", "IMDNET_METHODS", "CellResult", "bench_mesh", "noisy_copy", "summarize"]
 
 #: The IMD-Net methods and the transfer of :func:`imdnet.denoise.run` each uses: ``"imdnet"`` is
@@ -66,9 +68,9 @@ def _check_methods(methods) -> list[str]:
     methods = [str(m) for m in methods]
     unknown = [m for m in methods if m not in METHODS and m != "noisy"]
     if unknown:
-        raise ValueError(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
+        raise ImdnetError(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
     if len(set(methods)) != len(methods):
-        raise ValueError(f"methods must not repeat, got {methods}")
+        raise ImdnetError(f"methods must not repeat, got {methods}")
     return methods
 
 
@@ -159,6 +161,7 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
     True
     """
     import sphparam
+    from imdnet.checkpoint import model_parametrization
     from imdnet.data import PARAMETRIZATION
     from imdnet.metrics import angular_error, distance_error
     from sphparam.remesh import remesh
@@ -174,6 +177,8 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
 
             model, _ = load_default_model()
         r = model.r if r is None else int(r)
+    # the map the model was trained with (the pipeline's, shared by every method)
+    method_map = PARAMETRIZATION if model is None else model_parametrization(model)
     baselines = {}
     if any(m != "noisy" and m not in IMDNET_METHODS for m in methods):
         from imdnet.baselines import BASELINES
@@ -186,7 +191,7 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
             continue
         noisy = noisy_copy(V, F, b, seed, name)
         t = time.perf_counter()
-        S = sphparam.parametrize(noisy, F, method=PARAMETRIZATION, seed=seed)
+        S = sphparam.parametrize(noisy, F, method=method_map, seed=seed)
         t_param = time.perf_counter() - t
         rm = remesh(noisy, F, S, r)
         clean_ico = rm.apply(V)

@@ -7,12 +7,18 @@ from pathlib import Path
 
 import torch
 
-from imdnet.io import ModelFileError, atomic_write_bytes, load_weights, save_weights
+from imdnet.data.build import stored_parametrization
+from imdnet.errors import ModelFileError
+from imdnet.io import atomic_write_bytes, load_weights, save_weights
 from imdnet.models import IMDNet
 
-__all__ = ["save_model", "load_model", "save_checkpoint", "load_checkpoint", "ModelFileError"]
+__all__ = ["save_model", "load_model", "save_checkpoint", "load_checkpoint", "model_parametrization", "ModelFileError"]
 
 MODEL_FORMAT = "imdnet-model-1"
+#: Constructor arguments that were removed from :class:`IMDNet`, with the one value a model file may still hold
+#: (older files, the shipped default among them, record it): ``features="laplacian"`` was tried and not kept
+#: (docs/experiments.md).
+_REMOVED_CONFIG = {"features": "positions"}
 
 
 def save_model(path, model: IMDNet, info: dict | None = None) -> None:
@@ -24,8 +30,13 @@ def save_model(path, model: IMDNet, info: dict | None = None) -> None:
 def _model_from(tensors: dict, meta: dict, where: str) -> IMDNet:
     if meta.get("format") != MODEL_FORMAT or not isinstance(meta.get("config"), dict):
         raise ModelFileError(f"{where}: not an imdnet model file (format {meta.get('format')!r})")
+    config = dict(meta["config"])
+    for key, kept in _REMOVED_CONFIG.items():
+        if config.pop(key, kept) != kept:
+            raise ModelFileError(f"{where}: the model takes {key}={meta['config'][key]!r}, an option that was "
+                                 f"removed (only {key}={kept!r} remains); retrain it")
     try:
-        model = IMDNet(**meta["config"])
+        model = IMDNet(**config)
     except (TypeError, ValueError) as e:
         raise ModelFileError(f"{where}: invalid model config {meta['config']} ({e})") from None
     expected = model.state_dict()
@@ -50,9 +61,9 @@ def load_model(path, device: str | torch.device = "cpu") -> tuple[IMDNet, dict]:
     Returns
     -------
     model : IMDNet
-        In eval mode, on ``device``.
+        In eval mode, on ``device``; ``model.info`` is ``info``.
     info : dict
-        The metadata stored with it (training data, epochs, metrics ...).
+        The metadata stored with it (training data, epochs, metrics, the spherical map it was trained with ...).
 
     Raises
     ------
@@ -64,7 +75,36 @@ def load_model(path, device: str | torch.device = "cpu") -> tuple[IMDNet, dict]:
         p = p / "model.safetensors"
     tensors, meta = load_weights(p)
     model = _model_from(tensors, meta, str(p))
-    return model.to(device).eval(), meta.get("info", {})
+    info = meta.get("info", {})
+    if not isinstance(info, dict):
+        raise ModelFileError(f"{p}: its metadata 'info' is not a dict")
+    try:
+        stored_parametrization(info)
+    except ValueError as e:
+        raise ModelFileError(f"{p}: {e}") from None
+    model.info = info  # also on the model, so that whatever runs it finds its spherical map
+    return model.to(device).eval(), info
+
+
+def model_parametrization(model) -> str:
+    """The spherical map method (``sphparam.parametrize``'s ``method``) a model was trained with, which inference
+    must use too: the ``"parametrization"`` of its ``info`` (what :func:`imdnet.training.train` records, the
+    stored shapes' map), else ``"dirichlet"`` (:data:`imdnet.data.UNRECORDED_PARAMETRIZATION`: the map of every
+    model file that does not record one, the shipped default among them).
+
+    Parameters
+    ----------
+    model : IMDNet or dict
+        A model (its ``.info``, set by :func:`imdnet.denoise.from_pretrained`; none: ``{}``) or such a dict.
+
+    Examples
+    --------
+    >>> import imdnet
+    >>> model_parametrization(imdnet.from_pretrained()), model_parametrization({"parametrization": "isometric"})
+    ('dirichlet', 'isometric')
+    """
+    info = model if isinstance(model, dict) else getattr(model, "info", None) or {}
+    return stored_parametrization(info)
 
 
 def _flatten_optimizer(opt: torch.optim.Optimizer) -> tuple[dict, dict]:

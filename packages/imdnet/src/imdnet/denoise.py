@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "from_pretrained", "load_default_model",
            "run", "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
 
@@ -36,7 +38,8 @@ def from_pretrained(path=None, device="cpu", r: int | None = None):
         ``"cpu"`` or ``"cuda"``.
     r : int, optional
         Re-instantiate the same weights at another icosphere level (the convolutions' weights do not depend on
-        r); ``model.info["r_trained"]`` then names the level it was trained at.
+        r); ``model.info["r_trained"]`` then names the level it was trained at (the one its file records, else
+        the file's level).
 
     Returns
     -------
@@ -100,7 +103,13 @@ def _model(model, device, r):
     if not isinstance(model, torch.nn.Module):
         raise TypeError(f"model must be None, a model file (str or Path) or a loaded IMDNet, got "
                         f"{type(model).__name__}")
-    return _at_level(model, {}, r)[0]
+    info = getattr(model, "info", None)
+    other, other_info = _at_level(model, info if isinstance(info, dict) else {}, r)
+    if other is not model:  # a copy at another level keeps the metadata (its spherical map) and the source file
+        other.info = other_info
+        if hasattr(model, "source"):
+            other.source = model.source
+    return other
 
 
 def _mesh(V, F, model):
@@ -134,7 +143,7 @@ def _at_level(model, info, r):
     cfg = {**model.config(), "r": int(r)}
     other = IMDNet(**cfg)
     other.load_state_dict(model.state_dict())
-    return other.to(next(model.parameters()).device).eval(), {**info, "r_trained": model.r}
+    return other.to(next(model.parameters()).device).eval(), {**info, "r_trained": info.get("r_trained", model.r)}
 
 
 @dataclass
@@ -171,8 +180,9 @@ class DenoiseResult:
         "smooth", and ``crease_angle``, the median dihedral angle that decided it), ``normal_iters_max``, the
         normal iterations done (``normal_iters``, fewer when the stopping rule or the referee ended the filter),
         ``residual`` (the vertices' RMS displacement along the normals / the estimated noise) and ``refused``
-        (the referee kept a weaker filter: one round, ``normal_iters`` iterations); ``seconds``, the filter's own
-        wall time (part of the "transfer" stage, which also holds the noise estimate and the guidance).
+        (the referee kept a weaker filter: one round, ``normal_iters`` iterations, no polish); ``seconds``, the
+        filter's own wall time (part of the "transfer" stage, which also holds the noise estimate and the
+        guidance).
     validated_faces : (m', 3) int64 array
         The faces of the validated input (indexing ``parametrization``).
     fidelity : dict
@@ -224,7 +234,7 @@ class DenoiseResult:
             return _trimesh(self.vertices, self.faces)
         if connectivity == "icosphere":
             return _trimesh(self.icosphere_vertices, self.icosphere_faces)
-        raise ValueError(f"connectivity must be 'original' or 'icosphere', got {connectivity!r}")
+        raise ImdnetError(f"connectivity must be 'original' or 'icosphere', got {connectivity!r}")
 
     def _validated(self, V_other) -> np.ndarray:
         """Other positions of the user's vertices, (n, 3), in the validated input's indexing, (n', 3)."""
@@ -358,10 +368,10 @@ def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="c
 
     V, F, model, _ = _mesh(V, F, model)
     if transfer not in TRANSFERS:
-        raise ValueError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
+        raise ImdnetError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
     refine = DEFAULT_REFINE[transfer] if refine is None else refine
     if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 0:
-        raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
+        raise ImdnetError(f"refine must be a non-negative integer, got {refine!r}")
     guided = _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
     times: dict = {}
     notes: list = []
@@ -379,16 +389,16 @@ def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="c
     lo, hi = Vc.min(axis=0), Vc.max(axis=0)
     centre, scale = (lo + hi) / 2, np.linalg.norm(hi - lo)
     Vn = (Vc - centre) / scale
-    if parametrization is None:
-        from imdnet.data import PARAMETRIZATION
+    if parametrization is None:  # the map the model was trained with (its metadata)
+        from imdnet.checkpoint import model_parametrization
 
-        S = sphparam.parametrize(Vn, Fc, method=PARAMETRIZATION, seed=seed,
+        S = sphparam.parametrize(Vn, Fc, method=model_parametrization(model), seed=seed,
                                  progress=lambda st, fr: report(f"parametrize ({st})", fr))
     else:
         S = np.asarray(parametrization, dtype=np.float64)
         if S.shape != Vc.shape or not np.all(np.abs(np.linalg.norm(S, axis=1) - 1.0) < 1e-6):
-            raise ValueError(f"parametrization must be ({len(Vc)}, 3) unit vectors (one per validated vertex), "
-                             f"got shape {S.shape}")
+            raise ImdnetError(f"parametrization must be ({len(Vc)}, 3) unit vectors (one per validated vertex), "
+                              f"got shape {S.shape}")
     times["parametrize"] = time.perf_counter() - t
     t = time.perf_counter()
     rm = remesh(Vn, Fc, S, model.r)
@@ -484,14 +494,14 @@ def _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters
         if overrides or not (isinstance(strength, str) and strength == "auto"):
             given = ", ".join([*overrides, *([] if isinstance(strength, str) and strength == "auto"
                                              else ["strength"])])
-            raise ValueError(f"{given} only apply to transfer='guided', got transfer={transfer!r}")
+            raise ImdnetError(f"{given} only apply to transfer='guided', got transfer={transfer!r}")
         return {}
     if isinstance(strength, str):
         if strength != "auto":
-            raise ValueError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
+            raise ImdnetError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
     elif isinstance(strength, bool) or not isinstance(strength, (int, float, np.integer, np.floating)) \
             or not np.isfinite(strength) or strength < 0:
-        raise ValueError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
+        raise ImdnetError(f"strength must be 'auto' or a noise level b >= 0, got {strength!r}")
     else:
         strength = float(strength)
     for key in ("sigma_n", "sigma_g", "sigma_p"):

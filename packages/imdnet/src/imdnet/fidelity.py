@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["fidelity", "NOISE_FACTOR", "FACE_FACTOR", "THIN_FRACTION", "FLIP_FRACTION", "ANISOTROPY"]
 
 #: The displacement bound allows this many standard deviations σ = b · (mean edge length) of the estimated noise
@@ -82,9 +84,9 @@ def fidelity(V: np.ndarray, V_out: np.ndarray, F: np.ndarray, b: float) -> dict:
     V_out = np.asarray(V_out, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     if V_out.shape != V.shape:
-        raise ValueError(f"V_out must have V's shape {V.shape}, got {V_out.shape}")
+        raise ImdnetError(f"V_out must have V's shape {V.shape}, got {V_out.shape}")
     if not (np.isfinite(b) and b >= 0):
-        raise ValueError(f"b must be a finite noise level >= 0, got {b!r}")
+        raise ImdnetError(f"b must be a finite noise level >= 0, got {b!r}")
     m = len(F)
     N_in = per_face_normals(V, F)  # (m, 3)
     N_out = per_face_normals(V_out, F)

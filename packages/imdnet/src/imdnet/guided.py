@@ -44,32 +44,33 @@ from imdnet.baselines._mesh import (
     vertex_update,
 )
 from imdnet.baselines.guided import _guidance_normals, _patches
+from imdnet.errors import ImdnetError
 
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
            "adaptive_filter", "median_dihedral", "Filtered", "STRENGTH_TABLE", "CREASE_ANGLE", "CHECKPOINTS",
            "PATCH_EVERY", "SIGMA_N_MIN", "VERTEX_TOL", "MAX_VERTEX_ITERS"]
 
 #: The rules of :func:`strength`, one table per kind of surface: rows ``(b, sigma_n, decay, sigma_g, sigma_p,
-#: normal_iters, rounds, stop)``, interpolated in ``b`` (clamped at both ends; the widths through
-#: ``1 / width²`` and ``stop`` through ``1 / stop``, so that a term fades out towards a row where it is ``inf``;
-#: the counts rounded); ``stop`` is the stopping rule's ratio (``inf``: no stopping rule).
+#: normal_iters, rounds, stop, polish_sigma_n, polish_iters)``, interpolated in ``b`` (clamped at both ends; the
+#: widths through ``1 / width²`` and ``stop`` through ``1 / stop``, so that a term fades out towards a row where
+#: it is ``inf``; the counts rounded); ``stop`` is the stopping rule's ratio (``inf``: no stopping rule).
 #: ``"crease"``: piecewise smooth parts with sharp creases (CAD): narrow constant widths at low noise, patch
-#: guidance at high noise. ``"smooth"``: scans and organic shapes: wide widths that narrow, stopped once the
-#: vertices have moved about the noise.
-#: :func:`adaptive_filter` picks the table from the result. Calibrated with ``bench/calibrate_guided.py`` on
+#: guidance at high noise, then a polish with a constant narrow width. ``"smooth"``: scans and organic shapes:
+#: wide widths that narrow, stopped once the vertices have moved about the noise.
+#: :func:`adaptive_filter` picks the table from the result. Calibrated with ``experiments/calibrate_guided.py`` on
 #: shapes that no evaluation uses (4 shared training meshes, procedural CAD parts, 10 real CAD parts of the
 #: training split).
 STRENGTH_TABLE = {
     "crease": np.array([
-        [0.1, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0],
-        [0.2, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0],
-        [0.5, np.inf, 1.0, np.inf, 0.25, 20, 2, np.inf],
+        [0.1, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0, 0.3, 0],
+        [0.2, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0, 0.3, 0],
+        [0.5, np.inf, 1.0, np.inf, 0.25, 20, 2, np.inf, 0.3, 12],
     ]),
     "smooth": np.array([
-        [0.1, 0.7, 0.90, 0.25, np.inf, 64, 1, 0.95],
-        [0.2, 0.5, 0.95, np.inf, np.inf, 32, 2, 0.95],
-        [0.3, 0.5, 0.95, np.inf, np.inf, 32, 3, 0.90],
-        [0.5, 0.7, 0.90, np.inf, np.inf, 16, 2, 0.95],
+        [0.1, 0.7, 0.90, 0.25, np.inf, 64, 1, 0.95, np.inf, 0],
+        [0.2, 0.5, 0.95, np.inf, np.inf, 32, 2, 0.95, np.inf, 0],
+        [0.3, 0.5, 0.95, np.inf, np.inf, 32, 3, 0.90, np.inf, 0],
+        [0.5, 0.7, 0.90, np.inf, np.inf, 16, 2, 0.95, np.inf, 0],
     ]),
 }
 #: :func:`adaptive_filter` treats a mesh as smooth when the median angle between the normals of edge-adjacent
@@ -197,7 +198,7 @@ def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
 
 
 #: ``estimate_noise``'s curve: :func:`offset_ratio` of noisy copies (first row) at the noise levels of the second
-#: row, the mean of two procedural CAD parts (``bench/calibrate_guided.py``); linear beyond the last point.
+#: row, the mean of two procedural CAD parts (``experiments/calibrate_guided.py``); linear beyond the last point.
 _NOISE_CURVE = (np.array([0.0, 0.049, 0.094, 0.183, 0.2615, 0.396, 0.4965, 1.4]),
                 np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 2.0]))
 
@@ -215,30 +216,34 @@ def strength(b: float, content: str = "crease") -> dict:
     Returns
     -------
     params : dict
-        ``sigma_n``, ``decay``, ``sigma_g``, ``sigma_p``, ``stop`` (floats), ``normal_iters`` and ``rounds``
-        (ints): keyword arguments of :func:`guided_filter` (give ``noise`` with them for the stopping rule).
+        ``sigma_n``, ``decay``, ``sigma_g``, ``sigma_p``, ``stop``, ``polish_sigma_n`` (floats),
+        ``normal_iters``, ``rounds`` and ``polish_iters`` (ints): keyword arguments of :func:`guided_filter` (give
+        ``noise`` with them for the stopping rule).
 
     Examples
     --------
     >>> sorted(strength(0.1))
-    ['decay', 'normal_iters', 'rounds', 'sigma_g', 'sigma_n', 'sigma_p', 'stop']
+    ['decay', 'normal_iters', 'polish_iters', 'polish_sigma_n', 'rounds', 'sigma_g', 'sigma_n', 'sigma_p', 'stop']
     >>> strength(0.5)["sigma_g"], strength(0.5)["sigma_p"]  # at high noise: patch guidance, not the network's
     (inf, 0.25)
     """
     if isinstance(b, bool) or not isinstance(b, (int, float, np.integer, np.floating)) or not np.isfinite(b) \
             or b < 0:
-        raise ValueError(f"b must be a finite number >= 0, got {b!r}")
+        raise ImdnetError(f"b must be a finite number >= 0, got {b!r}")
     if content not in STRENGTH_TABLE:
-        raise ValueError(f"content must be one of {sorted(STRENGTH_TABLE)}, got {content!r}")
+        raise ImdnetError(f"content must be one of {sorted(STRENGTH_TABLE)}, got {content!r}")
     T = STRENGTH_TABLE[content]
 
     def inverse(column, power):  # interpolated through 1 / x**power: 0 where the column is inf
         weight = float(np.interp(b, T[:, 0], 1.0 / T[:, column] ** power))
         return float(weight ** (-1.0 / power)) if weight > 0 else np.inf
 
+    def count(column):
+        return int(round(float(np.interp(b, T[:, 0], T[:, column]))))
+
     return {"sigma_n": inverse(1, 2), "decay": float(np.interp(b, T[:, 0], T[:, 2])), "sigma_g": inverse(3, 2),
-            "sigma_p": inverse(4, 2), "normal_iters": int(round(float(np.interp(b, T[:, 0], T[:, 5])))),
-            "rounds": int(round(float(np.interp(b, T[:, 0], T[:, 6])))), "stop": inverse(7, 1)}
+            "sigma_p": inverse(4, 2), "normal_iters": count(5), "rounds": count(6), "stop": inverse(7, 1),
+            "polish_sigma_n": inverse(8, 2), "polish_iters": count(9)}
 
 
 def median_dihedral(V: np.ndarray, F: np.ndarray) -> float:
@@ -275,7 +280,8 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
                   normal_iters: int, sigma_p: float = np.inf, decay: float = 1.0,
                   sigma_n_min: float = SIGMA_N_MIN, rounds: int = 1,
                   noise: float | None = None, stop: float | None = None, vertex_tol: float = VERTEX_TOL,
-                  max_vertex_iters: int = MAX_VERTEX_ITERS) -> Filtered:
+                  max_vertex_iters: int = MAX_VERTEX_ITERS, polish_sigma_n: float = np.inf,
+                  polish_iters: int = 0) -> Filtered:
     r"""Filter the mesh's face normals with a guidance field, then move the vertices to them.
 
     Normal step, at most ``normal_iters`` times, over the vertex ring :math:`\mathcal R(i)` of each face
@@ -301,7 +307,11 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     (:func:`imdnet.baselines._mesh.vertex_update`) then moves the vertices to the filtered normals, until no
     vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times. With
     ``rounds > 1`` the whole filter runs again from the moved mesh (strong noise: the normals of the first
-    result are far more consistent than the input's).
+    result are far more consistent than the input's). With ``polish_iters > 0`` a last round follows: that many
+    iterations with the constant width ``polish_sigma_n`` on the normals and no patch term, then the vertex
+    update. Patch guidance finds the creases under strong noise but leaves each piece's normals a little rough (a
+    face takes its best patch's mean, and neighbouring faces pick different patches); on its consistent result a
+    narrow bilateral filter smooths the pieces without crossing the creases.
 
     **Stopping rule** (with ``noise`` and ``stop``): after the iterations of :data:`CHECKPOINTS` the vertices are
     updated and their RMS displacement along the input's vertex normals compared with the noise σ = ``noise`` ×
@@ -341,11 +351,16 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         Convergence tolerance of the vertex update, ``> 0``.
     max_vertex_iters : int
         Its iteration cap, ``>= 0``.
+    polish_sigma_n : float
+        Range width on the normals of the polish round, ``> 0`` (``inf``: the plain spatial filter).
+    polish_iters : int
+        Normal iterations of the polish round, ``>= 0`` (0: no polish round).
 
     Returns
     -------
     Filtered
-        ``(vertices, normal_iters, residual, refused)`` (``refused`` is always False here).
+        ``(vertices, normal_iters, residual, refused)`` (``refused`` is always False here; ``normal_iters``
+        counts the polish round's iterations too).
 
     Raises
     ------
@@ -363,9 +378,9 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     X, F = validate_mesh(V, F)
     G = np.asarray(G, dtype=np.float64)
     if G.shape != F.shape:
-        raise ValueError(f"G must be ({len(F)}, 3), one guidance normal per face, got {G.shape}")
+        raise ImdnetError(f"G must be ({len(F)}, 3), one guidance normal per face, got {G.shape}")
     if not np.all(np.isfinite(G)):
-        raise ValueError("G must be finite")
+        raise ImdnetError("G must be finite")
     sigma_n = np.inf if sigma_n == np.inf else check_positive(sigma_n, "sigma_n")
     sigma_g = np.inf if sigma_g == np.inf else check_positive(sigma_g, "sigma_g")
     sigma_p = np.inf if sigma_p == np.inf else check_positive(sigma_p, "sigma_p")
@@ -373,13 +388,15 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     floor = min(sigma_n, sigma_n_min)  # the schedule narrows down to the floor; a narrower start stays as it is
     decay = check_positive(decay, "decay")
     if decay > 1:
-        raise ValueError(f"decay must be in (0, 1], got {decay}")
+        raise ImdnetError(f"decay must be in (0, 1], got {decay}")
     normal_iters = check_iterations(normal_iters, "normal_iters")
     rounds = check_iterations(rounds, "rounds")
     vertex_tol = check_positive(vertex_tol, "vertex_tol")
     max_vertex_iters = check_iterations(max_vertex_iters, "max_vertex_iters")
+    polish_sigma_n = np.inf if polish_sigma_n == np.inf else check_positive(polish_sigma_n, "polish_sigma_n")
+    polish_iters = check_iterations(polish_iters, "polish_iters")
     if (noise is None) != (stop is None):
-        raise ValueError("noise and stop must be given together (the stopping rule needs both)")
+        raise ImdnetError("noise and stop must be given together (the stopping rule needs both)")
     if noise is not None:
         noise, stop = check_positive(noise, "noise"), np.inf if stop == np.inf else check_positive(stop, "stop")
     n = len(X)
@@ -399,16 +416,22 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     def residual(Y):
         return float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - X, Nv) ** 2)) / sigma) if noise else float("nan")
 
+    def fixed_weights(Y):  # area × spatial × guidance term of each ring pair on the mesh Y; None: nothing to filter
+        C = face_centroids(Y, F)
+        sigma_c = mean_adjacent_distance(C, edge)
+        if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
+            return None
+        areas = 0.5 * doublearea(Y, F)
+        return areas, areas[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2) * guidance
+
     patches = None if sigma_p == np.inf else _patches(vertex_ring, edge)
     Y, done = X, 0
     for _ in range(rounds):
         N = per_face_normals(Y, F)  # (m, 3)
-        C = face_centroids(Y, F)
-        sigma_c = mean_adjacent_distance(C, edge)
-        if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
+        terms = fixed_weights(Y)
+        if terms is None:
             break
-        areas = 0.5 * doublearea(Y, F)
-        fixed = areas[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2) * guidance
+        areas, fixed = terms
         weights = fixed
         for t in range(normal_iters):
             width = sigma_n if sigma_n == np.inf else max(floor, sigma_n * decay**t)
@@ -424,7 +447,15 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
                     return Filtered(Z, done, ratio)
         Y = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
         if noise is not None and residual(Y) >= stop:
-            break
+            return Filtered(Y, done, residual(Y))
+    terms = fixed_weights(Y) if polish_iters > 0 else None
+    if terms is not None:
+        N = per_face_normals(Y, F)
+        inv_width2 = 0.0 if polish_sigma_n == np.inf else 1.0 / polish_sigma_n**2
+        for _ in range(polish_iters):
+            N = _normal_step(ring.indptr, cols, terms[1], N, inv_width2)
+        done += polish_iters
+        Y = vertex_update(Y, F, N, max_vertex_iters, tol=vertex_tol)
     return Filtered(Y, done, residual(Y))
 
 
@@ -503,7 +534,7 @@ def refereed_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, **params) -> Fi
     if _mean_angle(out.vertices, F, G) <= limit:
         return out
     # weaker filters: one round, fewer iterations than the stopping rule chose, no stopping rule
-    params = {**params, "noise": None, "stop": None, "rounds": 1}
+    params = {**params, "noise": None, "stop": None, "rounds": 1, "polish_iters": 0}
     best = guided_filter(V, F, G, **{**params, "normal_iters": 0})
     k = min(out.normal_iters, params["normal_iters"]) // 2
     best_angle = limit

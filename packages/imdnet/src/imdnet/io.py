@@ -9,13 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from imdnet.errors import ModelFileError
 from sphparam.io import atomic_write_bytes
 
 __all__ = ["atomic_write_bytes", "save_npz", "load_npz", "ModelFileError", "save_weights", "load_weights"]
-
-
-class ModelFileError(ValueError):
-    """A model or checkpoint file that is missing, truncated, tampered with or does not fit the model."""
 
 
 def save_npz(path, **arrays) -> None:

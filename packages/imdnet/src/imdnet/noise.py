@@ -16,6 +16,8 @@ import numbers
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["vertex_normals", "NOISE_LEVELS", "gaussian_normal_noise", "impulsive_noise", "tangential_noise"]
 
 #: Noise factors ``b`` of the paper's low / medium / high levels (σ = b · mean edge length).
@@ -29,7 +31,7 @@ def _validate_mesh(V: object, F: object) -> tuple[np.ndarray, np.ndarray]:
     ------
     TypeError
         If ``V`` is not a real numeric array or ``F`` is not an integer array.
-    ValueError
+    ImdnetError
         On bad shapes, non-finite coordinates, or face indices outside ``0..n-1``.
     """
     if not isinstance(V, np.ndarray):
@@ -41,15 +43,15 @@ def _validate_mesh(V: object, F: object) -> tuple[np.ndarray, np.ndarray]:
     if F.dtype == np.bool_ or not np.issubdtype(F.dtype, np.integer):
         raise TypeError(f"F must be an integer array, got dtype {F.dtype}")
     if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
-        raise ValueError(f"V must be (n, 3) with n > 0, got {V.shape}")
+        raise ImdnetError(f"V must be (n, 3) with n > 0, got {V.shape}")
     if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0:
-        raise ValueError(f"F must be (m, 3) int with m > 0, got {F.shape}")
+        raise ImdnetError(f"F must be (m, 3) int with m > 0, got {F.shape}")
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
     if not np.all(np.isfinite(V)):
-        raise ValueError("V must contain only finite coordinates")
+        raise ImdnetError("V must contain only finite coordinates")
     if F.min() < 0 or F.max() >= V.shape[0]:
-        raise ValueError(f"F indices must be in 0..{V.shape[0] - 1}, got range {F.min()}..{F.max()}")
+        raise ImdnetError(f"F indices must be in 0..{V.shape[0] - 1}, got range {F.min()}..{F.max()}")
     return V, F
 
 
@@ -57,12 +59,12 @@ def _validate_b(b: object) -> float:
     """``b`` as a float ``>= 0``; a level name of :data:`NOISE_LEVELS` is accepted too."""
     if isinstance(b, str):
         if b not in NOISE_LEVELS:
-            raise ValueError(f"b must be a number or one of {tuple(NOISE_LEVELS)}, got {b!r}")
+            raise ImdnetError(f"b must be a number or one of {tuple(NOISE_LEVELS)}, got {b!r}")
         return NOISE_LEVELS[b]
     if isinstance(b, bool) or not isinstance(b, numbers.Real):
         raise TypeError(f"b must be a real number or a noise level name, got {type(b).__name__}")
     if not (math.isfinite(b) and b >= 0):
-        raise ValueError(f"b must be finite and >= 0, got {b}")
+        raise ImdnetError(f"b must be finite and >= 0, got {b}")
     return float(b)
 
 
@@ -108,7 +110,7 @@ def gaussian_normal_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: ob
     ------
     TypeError
         If ``V``/``F`` are not numpy arrays of numeric / integer dtype, or ``b`` is not a number or level name.
-    ValueError
+    ImdnetError
         On bad shapes, non-finite ``V``, out-of-range indices, or a negative / unknown ``b``.
 
     Examples
@@ -154,7 +156,7 @@ def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | st
 
     Raises
     ------
-    TypeError, ValueError
+    TypeError, ImdnetError
         As :func:`gaussian_normal_noise`, and if ``fraction`` is not a real number in ``[0, 1]``.
 
     Examples
@@ -170,7 +172,7 @@ def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | st
     if isinstance(fraction, bool) or not isinstance(fraction, numbers.Real):
         raise TypeError(f"fraction must be a real number, got {type(fraction).__name__}")
     if not 0.0 <= fraction <= 1.0:
-        raise ValueError(f"fraction must be in [0, 1], got {fraction}")
+        raise ImdnetError(f"fraction must be in [0, 1], got {fraction}")
     amplitude = _validate_b(b) * _mean_edge_length(V, F)
     rng = np.random.default_rng(seed)
     n = V.shape[0]
@@ -206,7 +208,7 @@ def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object 
 
     Raises
     ------
-    TypeError, ValueError
+    TypeError, ImdnetError
         As :func:`gaussian_normal_noise`.
 
     Examples

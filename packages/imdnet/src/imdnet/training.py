@@ -6,33 +6,54 @@ import json
 import math
 import os
 import time
+import typing
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 import torch
 
 from imdnet.checkpoint import load_checkpoint, save_checkpoint, save_model
-from imdnet.data.samples import DenoisingSamples, split_shapes
-from imdnet.models import FEATURES, IMDNet
+from imdnet.data.samples import DenoisingSamples, ParamSource, split_shapes
+from imdnet.errors import ImdnetError, TrainingError
+from imdnet.models import Arch, IMDNet, check_architecture
 
-__all__ = ["TrainConfig", "train", "evaluate"]
+__all__ = ["TrainConfig", "train", "evaluate", "LOSS_WEIGHTINGS", "LossWeighting"]
+
+#: ``TrainConfig.loss_weighting`` (see there); ``LOSS_WEIGHTINGS`` lists the values.
+LossWeighting = Literal["none", "relative"]
+LOSS_WEIGHTINGS: tuple[str, ...] = get_args(LossWeighting)
+#: Values that were tried, not kept and removed (docs/experiments.md says what was learned from them).
+_REMOVED = {"loss_weighting": ("sqrt",)}
+#: The largest icosphere level of a training run (10·4^8 + 2 = 655,362 vertices per sample).
+_MAX_LEVEL = 8
 
 
 @dataclass
 class TrainConfig:
-    """Everything a training run depends on (saved in every checkpoint).
+    """Everything a training run depends on (saved in every checkpoint), checked when it is made.
 
     Defaults are the paper's: Adam, lr 4.5e-4, batch 8, 48 epochs, α = 10, r = 6, widths (28, 44, 71, 114).
+    A value of the wrong kind or outside its range raises :class:`imdnet.ImdnetError` naming the field
+    (``"epochs must be >= 1, got 0"``); the fields typed ``Literal`` take one of the listed values.
+
+    Examples
+    --------
+    >>> TrainConfig(data="DATA/ds", out="RUN", widths=[16, 24]).widths
+    (16, 24)
+    >>> TrainConfig(data="DATA/ds", out="RUN", epochs=0)
+    Traceback (most recent call last):
+    ...
+    imdnet.errors.ImdnetError: epochs must be >= 1, got 0
     """
 
     data: str
     out: str
     r: int = 6
-    widths: tuple = (28, 44, 71, 114)
-    arch: str = "cunet"
-    features: str = "positions"  # "laplacian": positions + their umbrella Laplacian (see IMDNet)
+    widths: tuple[int, ...] = (28, 44, 71, 114)
+    arch: Arch = "cunet"
     epochs: int = 48
     batch_size: int = 8
     lr: float = 4.5e-4
@@ -41,14 +62,13 @@ class TrainConfig:
     # the paper's L_pos + α L_cur; 0 is the paper's loss
     normal_weight: float = 0.0
     seed: int = 0
-    noise_levels: tuple = (0.1, 0.2, 0.5)
+    noise_levels: tuple[float, ...] = (0.1, 0.2, 0.5)
     samples_per_shape: int = 4
     val_fraction: float = 0.2
     val_samples_per_shape: int = 3
     rotate: bool = True
-    param_source: str = "clean"  # "noisy": parametrize every noisy sample afresh (the paper's protocol)
+    param_source: ParamSource = "clean"  # "noisy": parametrize every noisy sample afresh (the paper's protocol)
     device: str = "cpu"
-    workers: int = 0
     amp: bool = False
     max_steps_per_epoch: int = 0  # 0: the whole epoch
     # Adam is invariant to a constant loss factor except through its ε (1e-8): on bbox-normalised meshes the
@@ -57,35 +77,103 @@ class TrainConfig:
     loss_scale: float = 1e4
     # "none": the batch mean of L_tot (paper); "relative": each sample's L_tot divided by that of its noisy input
     # (the identity), so low-noise samples weigh as much as high-noise ones and an output worse than the input
-    # costs more than 1; "sqrt": divided by the square root of it, between the two (with σ ∝ b, a b = 0.1 sample
-    # weighs 5× a b = 0.5 one instead of 25×). Validation losses are never weighted.
-    loss_weighting: str = "none"
-    shapes: list = field(default_factory=list)  # empty: every shape of the dataset
+    # costs more than 1 (the shipped model's fine-tuning stage). Validation losses are never weighted.
+    loss_weighting: LossWeighting = "none"
+    shapes: list[str] = field(default_factory=list)  # empty: every shape of the dataset
     # empty: the hash split of the shape names (`split_shapes` with val_fraction and seed); else exactly these
     # shapes validate and every other one trains (a fixed held-out set when shapes are added to a dataset)
-    val_shapes: list = field(default_factory=list)
+    val_shapes: list[str] = field(default_factory=list)
     init: str = ""  # a model file whose weights start a new run (fine-tuning, e.g. at another r)
     # every this many epochs the model is also kept as out/epochs/epoch_NNNN.safetensors (0: never), so that a
     # checkpoint can be chosen afterwards by measures too slow to run every epoch
     snapshot_every: int = 0
 
+    def __post_init__(self):
+        for name in ("data", "out", "init"):
+            value = getattr(self, name)
+            if not isinstance(value, (str, os.PathLike)):
+                raise ImdnetError(f"{name} must be a path (str or Path), got {type(value).__name__}")
+            setattr(self, name, os.fspath(value))
+        hints = typing.get_type_hints(TrainConfig)
+        for f in fields(self):
+            if typing.get_origin(hints[f.name]) is Literal:
+                _check_choice(f.name, getattr(self, f.name), get_args(hints[f.name]))
+        self.r = _integer("r", self.r, 1)
+        if self.r > _MAX_LEVEL:
+            raise ImdnetError(f"r must be in 1..{_MAX_LEVEL}, got {self.r}")
+        self.widths = check_architecture(self.r, self.widths, self.arch)
+        for name, low in (("epochs", 1), ("batch_size", 1), ("seed", 0), ("samples_per_shape", 1),
+                          ("val_samples_per_shape", 1), ("max_steps_per_epoch", 0), ("snapshot_every", 0)):
+            setattr(self, name, _integer(name, getattr(self, name), low))
+        self.lr = _real("lr", self.lr, 0.0, strict=True)
+        self.loss_scale = _real("loss_scale", self.loss_scale, 0.0, strict=True)
+        for name in ("alpha", "normal_weight", "val_fraction"):
+            setattr(self, name, _real(name, getattr(self, name), 0.0))
+        if self.val_fraction >= 1:
+            raise ImdnetError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        try:
+            self.noise_levels = tuple(_real("noise_levels", b, 0.0) for b in self.noise_levels)
+        except TypeError:
+            raise ImdnetError(f"noise_levels must be numbers, got {self.noise_levels!r}") from None
+        if not self.noise_levels:
+            raise ImdnetError("noise_levels must hold at least one noise level")
+        for name in ("rotate", "amp"):
+            if not isinstance(getattr(self, name), bool):
+                raise ImdnetError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if not isinstance(self.device, (str, torch.device)):
+            raise ImdnetError(f"device must be a str such as 'cpu' or 'cuda:0', got {type(self.device).__name__}")
+        self.device = str(self.device)
+        for name in ("shapes", "val_shapes"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not all(isinstance(x, str) for x in value):
+                raise ImdnetError(f"{name} must be a list of shape names, got {value!r}")
+            setattr(self, name, list(value))
+
     def model(self) -> IMDNet:
-        return IMDNet(r=self.r, widths=tuple(self.widths), arch=self.arch, features=self.features)
+        return IMDNet(r=self.r, widths=self.widths, arch=self.arch)
+
+
+def _check_choice(name: str, value, choices: tuple) -> None:
+    if value in choices:
+        return
+    if value in _REMOVED.get(name, ()):
+        raise ImdnetError(f"{name}={value!r} was removed (tried and not kept, see docs/experiments.md); use one of "
+                          f"{', '.join(choices)}")
+    raise ImdnetError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+
+
+def _integer(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ImdnetError(f"{name} must be an integer, got {value!r}")
+    if value < low:
+        raise ImdnetError(f"{name} must be >= {low}, got {value}")
+    return int(value)
+
+
+def _real(name: str, value, low: float, strict: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ImdnetError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ImdnetError(f"{name} must be a finite number, got {value}")
+    if value < low or (strict and value <= low):
+        raise ImdnetError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value}")
+    return value
 
 
 def _dataset_files(cfg: TrainConfig) -> list[Path]:
     folder = Path(cfg.data)
     manifest = folder / "manifest.json"
     if not manifest.is_file():
-        raise ValueError(f"{folder}: not a dataset folder (manifest.json missing; run `imd dataset build`)")
+        raise ImdnetError(f"{folder}: not a dataset folder (manifest.json missing; run `imd dataset build`)")
     names = json.loads(manifest.read_text())["shapes"]
     if cfg.shapes:
         unknown = sorted(set(cfg.shapes) - set(names))
         if unknown:
-            raise ValueError(f"shapes not in the dataset: {unknown}")
+            raise ImdnetError(f"shapes not in the dataset: {unknown}")
         names = list(cfg.shapes)
     if len(names) < 2:
-        raise ValueError(f"{folder}: need at least 2 shapes for a train/validation split, found {len(names)}")
+        raise ImdnetError(f"{folder}: need at least 2 shapes for a train/validation split, found {len(names)}")
     return [folder / f"{n}.npz" for n in names]
 
 
@@ -95,11 +183,11 @@ def _split(cfg: TrainConfig, names: list) -> tuple[list, list]:
         return split_shapes(names, cfg.val_fraction, cfg.seed)
     unknown = sorted(set(cfg.val_shapes) - set(names))
     if unknown:
-        raise ValueError(f"validation shapes not among the training data's shapes: {unknown}")
+        raise ImdnetError(f"validation shapes not among the training data's shapes: {unknown}")
     val = sorted(set(cfg.val_shapes))
     train = sorted(set(names) - set(val))
     if not train:
-        raise ValueError("every shape is a validation shape: nothing left to train on")
+        raise ImdnetError("every shape is a validation shape: nothing left to train on")
     return train, val
 
 
@@ -158,10 +246,6 @@ def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: fl
     return out
 
 
-#: accepted values of ``TrainConfig.loss_weighting``
-LOSS_WEIGHTINGS = ("none", "relative", "sqrt")
-
-
 def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
     """The training loss of a batch ``(B, N_v, 3)`` under ``cfg.loss_weighting`` (see :class:`TrainConfig`)."""
     from imdnet.losses import total_loss
@@ -174,8 +258,7 @@ def _weighted_loss(pred, noisy, clean, topo, cfg: TrainConfig) -> torch.Tensor:
             x = x.to(torch.promote_types(x.dtype, torch.float32))  # at least float32 (AMP), float64 kept
             ref = total_loss(x, c, topo, cfg.alpha, beta=cfg.normal_weight).total.clamp_min(
                 torch.finfo(torch.float32).tiny)
-        per.append(total_loss(p, c, topo, cfg.alpha, beta=cfg.normal_weight).total /
-                   (ref if cfg.loss_weighting == "relative" else ref.sqrt()))
+        per.append(total_loss(p, c, topo, cfg.alpha, beta=cfg.normal_weight).total / ref)
     return torch.stack(per).mean()
 
 
@@ -188,12 +271,20 @@ def _init_from(model: IMDNet, cfg: TrainConfig) -> tuple[list, int]:
 
     other, info = load_model(cfg.init)
     if other.arch != model.arch or tuple(other.widths) != tuple(model.widths) or \
-            other.in_channels != model.in_channels or other.features != model.features:
-        raise ModelFileError(f"--init {cfg.init}: its model is arch={other.arch}, widths={tuple(other.widths)}, "
-                             f"features={other.features}; this run needs arch={model.arch}, "
-                             f"widths={tuple(model.widths)}, features={model.features}")
+            other.in_channels != model.in_channels:
+        raise ModelFileError(f"--init {cfg.init}: its model is arch={other.arch}, widths={tuple(other.widths)}; "
+                             f"this run needs arch={model.arch}, widths={tuple(model.widths)}")
     model.load_state_dict(other.state_dict())
     return list(info.get("val_shapes", [])), int(info.get("steps", 0))
+
+
+def _parametrization(*datasets) -> str:
+    """The spherical map of the training and validation samples (one for all of them)."""
+    maps = {ds.parametrization for ds in datasets if ds is not None}
+    if len(maps) > 1:
+        raise ImdnetError(f"the dataset's shapes were built with different spherical maps ({', '.join(sorted(maps))})"
+                          ": rebuild it with `imd dataset build`")
+    return maps.pop()
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
@@ -207,23 +298,22 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     Parameters
     ----------
     cfg : TrainConfig
+        Checked when it was made. The spherical map of the dataset's shapes is recorded in every model file
+        written (``info["parametrization"]``, what :func:`imdnet.denoise.run` parametrizes its input with).
     resume : bool
         Continue from ``cfg.out/last`` if it exists.
     progress : callable, optional
         ``progress(event: dict)`` after every step (``{"epoch", "step", "steps", "loss", "samples_per_s"}``)
         and every epoch (``{"epoch", "val": {...}}``).
+
+    Raises
+    ------
+    TrainingError
+        The training loss became non-finite (the run diverged: a learning rate too high, or bad data).
     """
     import icosphere
     from imdnet.losses import edge_topology
 
-    if cfg.loss_weighting not in LOSS_WEIGHTINGS:
-        raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {cfg.loss_weighting!r}")
-    if not (math.isfinite(cfg.normal_weight) and cfg.normal_weight >= 0):
-        raise ValueError(f"normal_weight must be finite and >= 0, got {cfg.normal_weight}")
-    if not (isinstance(cfg.snapshot_every, int) and cfg.snapshot_every >= 0):
-        raise ValueError(f"snapshot_every must be an integer >= 0, got {cfg.snapshot_every!r}")
-    if cfg.features not in FEATURES:
-        raise ValueError(f"features must be one of {FEATURES}, got {cfg.features!r}")
     files = _dataset_files(cfg)
     train_names, val_names = _split(cfg, [f.stem for f in files])
     world, rank = _dist()
@@ -240,6 +330,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     val_ds = DenoisingSamples([by_name[n] for n in val_names], cfg.r, cfg.noise_levels, cfg.val_samples_per_shape,
                               cfg.seed + 1_000_003, True, fixed=True, param_source=cfg.param_source) \
         if val_names else None
+    parametrization = _parametrization(train_ds, val_ds)
     torch.manual_seed(cfg.seed)
     model = cfg.model().to(device)
     steps_before = 0  # the optimizer steps of the --init model (and of the models it started from)
@@ -262,12 +353,15 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     if resume and (out / "last" / "state.json").is_file():
         saved_state = json.loads((out / "last" / "state.json").read_text())
         saved = saved_state["config"]
-        was = (saved.get("r"), list(saved.get("widths", [])), saved.get("features", "positions"))
-        if was != (cfg.r, list(cfg.widths), cfg.features):
-            raise ValueError(f"{out}: the checkpoint was trained with r={was[0]}, widths={was[1]}, "
-                             f"features={was[2]}; start a new --out or use the same settings")
+        if saved.get("features", "positions") != "positions":  # a removed option (docs/experiments.md)
+            raise ImdnetError(f"{out}: the checkpoint was trained with features={saved['features']}, an input "
+                              "option that was removed (only the positions remain); start a new --out")
+        was = (saved.get("r"), list(saved.get("widths", [])))
+        if was != (cfg.r, list(cfg.widths)):
+            raise ImdnetError(f"{out}: the checkpoint was trained with r={was[0]}, widths={was[1]}; start a new "
+                              f"--out or use the same settings")
         if saved_state.get("val_shapes", val_names) != val_names:
-            raise ValueError(f"{out}: the checkpoint validated on {saved_state['val_shapes']}, this run would on "
+            raise ImdnetError(f"{out}: the checkpoint validated on {saved_state['val_shapes']}, this run would on "
                              f"{val_names}; start a new --out or use the same shapes")
         state = load_checkpoint(out / "last", model, opt)
     scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
@@ -291,7 +385,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
                 pred = net(noisy)
             loss = _weighted_loss(pred.float(), noisy, clean, topo, cfg)
             if not torch.isfinite(loss):
-                raise RuntimeError(f"non-finite training loss at epoch {epoch}, step {step}")
+                raise TrainingError(f"non-finite training loss at epoch {epoch}, step {step}: the run diverged; "
+                                    f"lower the learning rate (lr={cfg.lr:g}, --lr) or check the dataset")
             if scaler is not None:
                 scaler.scale(loss * cfg.loss_scale).backward()
                 scaler.step(opt)
@@ -313,7 +408,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         if rank == 0:
             improved = val is not None and val["loss"] < state["best_val"]
             info = {"epoch": epoch, "steps": steps_before + state["step"], "val": val, "config": asdict(cfg),
-                    "train_shapes": train_names, "val_shapes": val_names}
+                    "train_shapes": train_names, "val_shapes": val_names, "parametrization": parametrization}
             if improved:
                 state["best_val"] = val["loss"]
                 state["best_epoch"] = epoch

@@ -3,9 +3,9 @@
 from .align import align
 from .check import check_mesh
 from .distortion import distortion
-from .errors import MeshTopologyError, MeshTypeError, ParametrizationError
+from .errors import InternalError, MeshIOError, MeshTopologyError, MeshTypeError, ParametrizationError, SphparamError
 from .hausdorff import hausdorff
-from .io import MeshIOError, load_mesh, save_mesh
+from .io import load_mesh, save_mesh
 from .parametrize import METHODS, check_sphere_map, parametrize
 from .remesh import Remesher, Remeshing, remesh
 from .repair import RepairResult, repair
@@ -16,6 +16,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "METHODS",
+    "InternalError",
     "MeshIOError",
     "MeshTopologyError",
     "MeshTypeError",
@@ -23,6 +24,7 @@ __all__ = [
     "Remesher",
     "Remeshing",
     "RepairResult",
+    "SphparamError",
     "align",
     "check_mesh",
     "check_sphere_map",

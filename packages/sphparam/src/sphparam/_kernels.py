@@ -14,10 +14,10 @@ Per-face energy with ``r = k2^2 A^2 / Omega^2`` (squared inverse area ratio, ``k
 ``u = T r`` (``= |J^-1|^2``, the stretch of the sphere-to-surface map) and ``st`` the face's curvature weight
 (``rest[f, 4]``)::
 
-    E = A * (wsd[0] * T + st * u * (wsd[1] + wsd[2] * u) + warea * k2 * (r + 1 / r))
+    E = A * (wsd[0] * T + st * u * wsd[1] + warea * k2 * (r + 1 / r))
 
-``wsd = (1, 1, 0), st = 1, warea = 0`` is the symmetric Dirichlet energy with the spherical area ``Omega``;
-``wsd = (0.05, 1, q)`` with curvature weights the sampling-aware "isometric" energy; a small ``wsd`` plus
+``wsd = (1, 1), st = 1, warea = 0`` is the symmetric Dirichlet energy with the spherical area ``Omega``;
+``wsd = (0.05, 1)`` with curvature weights the sampling-aware "isometric" energy; a small ``wsd`` plus
 ``warea = 1`` the area-dominated (authalic) variant. ``E = inf`` when
 ``det[a, b, c] <= DET_MIN``, plus barriers against edges near 180 degrees and
 ``Omega`` near 2 pi (see ``_barrier``).
@@ -118,7 +118,7 @@ def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, st, wsd, war
     ec = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
     T = wa * ea + wb * eb + wc * ec
     u = T * r
-    E = A * (T * wsd[0] + st * u * (wsd[1] + wsd[2] * u) + warea * k2 * (r + 1.0 / r))
+    E = A * (T * wsd[0] + st * u * wsd[1] + warea * k2 * (r + 1.0 / r))
     return E + A * BETA * _barrier(ax * bx + ay * by + az * bz, bx * cx + by * cy + bz * cz,
                                    cx * ax + cy * ay + cz * az, om)
 
@@ -143,9 +143,9 @@ def _face_energy_grad_a(a, b, c, A, wa, wb, wc, st, wsd, warea, k2, g):
     ec = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
     T = wa * ea + wb * eb + wc * ec
     u = T * r
-    E = A * (T * wsd[0] + st * u * (wsd[1] + wsd[2] * u) + warea * k2 * (r + 1.0 / r))
-    # dE/du = A st (wsd1 + 2 wsd2 u); du/dT = r, du/dom = T dr/dom = -2 u / om
-    dE_du = A * st * (wsd[1] + 2.0 * wsd[2] * u)
+    E = A * (T * wsd[0] + st * u * wsd[1] + warea * k2 * (r + 1.0 / r))
+    # dE/du = A st wsd1; du/dT = r, du/dom = T dr/dom = -2 u / om
+    dE_du = A * st * wsd[1]
     dE_dom = dE_du * (-2.0 * u / om) + A * warea * k2 * (-2.0 * r / om + 2.0 / (r * om))
     q = 2.0 / (det * det + den * den)
     sx, sy, sz = bx + cx, by + cy, bz + cz
@@ -276,8 +276,9 @@ def step_vertex(v, S, F, vf, nvf, rest, wsd, warea, k2, tau, g):
 
 
 @nb.njit(cache=_CACHE)
-def sweeps(nsweep, S, F, vf, nvf, alive_v, rest, wsd, warea, k2, tau, tol, newton):
-    """Up to ``nsweep`` Gauss-Seidel sweeps with an active set; return the number of sweeps done."""
+def sweeps(nsweep, S, F, vf, nvf, alive_v, rest, wsd, warea, k2, tau, tol):
+    """Up to ``nsweep`` Gauss-Seidel sweeps of projected-Newton steps (:func:`newton_vertex`) with an active set;
+    return the number of sweeps done."""
     n = S.shape[0]
     g = np.zeros(3)
     active = alive_v.copy()
@@ -288,10 +289,7 @@ def sweeps(nsweep, S, F, vf, nvf, alive_v, rest, wsd, warea, k2, tau, tol, newto
         for v in range(n):
             if not active[v]:
                 continue
-            if newton:
-                moved = newton_vertex(v, S, F, vf, nvf, rest, wsd, warea, k2, tau, g)
-            else:
-                moved = step_vertex(v, S, F, vf, nvf, rest, wsd, warea, k2, tau, g)
+            moved = newton_vertex(v, S, F, vf, nvf, rest, wsd, warea, k2, tau, g)
             if moved > tol:
                 nmoved += 1
                 nxt[v] = True

@@ -6,6 +6,7 @@ import numpy as np
 
 from ._sphere import face_areas
 from .check import _check_arrays
+from .errors import SphparamError
 
 __all__ = ["align"]
 
@@ -78,7 +79,7 @@ def align(V, F, S, *, return_rotation: bool = False):
     V, F = _check_arrays(V, F)
     S = np.ascontiguousarray(S, dtype=np.float64)
     if S.shape != V.shape:
-        raise ValueError(f"S must be {V.shape}, got {S.shape}")
+        raise SphparamError(f"S must be {V.shape}, got {S.shape}")
     Q = _principal_frame(V, F).T @ _normal_fit(V, F, S)
     out = S @ Q.T
     return (out, Q) if return_rotation else out

@@ -8,6 +8,7 @@ import numpy as np
 
 from ._sphere import face_areas, face_det, solid_angles
 from .check import _check_arrays
+from .errors import SphparamError
 
 __all__ = ["distortion"]
 
@@ -80,7 +81,7 @@ def distortion(V, F, S) -> dict:
     V, F = _check_arrays(V, F)
     S = np.ascontiguousarray(S, dtype=np.float64)
     if S.shape != V.shape:
-        raise ValueError(f"S must be {V.shape}, got {S.shape}")
+        raise SphparamError(f"S must be {V.shape}, got {S.shape}")
     A = face_areas(V, F)
     k = 4.0 * math.pi / A.sum()
     A = A * k

@@ -1,11 +1,42 @@
-"""Exceptions raised by :mod:`sphparam`."""
+"""Exceptions raised by :mod:`sphparam`.
+
+Every error about the caller's input derives from :class:`SphparamError` (a ``ValueError``)::
+
+    SphparamError (ValueError)          a bad argument value: arrays, options; the base of the family
+    ├── MeshTopologyError               not a closed, manifold, outward genus-0 mesh (``.test`` says which check)
+    │   └── MeshTypeError (TypeError)   V not real-valued, F not integer
+    ├── MeshIOError                     a mesh file that cannot be read or written
+    └── ParametrizationError (RuntimeError)  no bijective spherical map could be made for this mesh
+    InternalError (RuntimeError)        a broken internal invariant: a bug (the one class of icosphere.errors)
+
+Wrong argument *types* of the array helpers (a float ``F`` given to :func:`sphparam.remesh`, say) stay
+``TypeError``: a programming error of the caller.
+"""
 
 from __future__ import annotations
 
-__all__ = ["MeshTopologyError", "MeshTypeError", "ParametrizationError"]
+from icosphere.errors import InternalError
+
+__all__ = ["InternalError", "MeshIOError", "MeshTopologyError", "MeshTypeError", "ParametrizationError",
+           "SphparamError"]
 
 
-class MeshTopologyError(ValueError):
+class SphparamError(ValueError):
+    """The base of every :mod:`sphparam` error about the caller's input; raised itself for a bad argument value.
+
+    Examples
+    --------
+    >>> import icosphere, sphparam
+    >>> V, F = icosphere.icosphere(1)
+    >>> try:
+    ...     sphparam.remesh(V, F, V, 1, rule="nearest")
+    ... except sphparam.SphparamError as e:
+    ...     print(e, isinstance(e, ValueError))
+    rule must be one of ('paper', 'barycentric'), got 'nearest' True
+    """
+
+
+class MeshTopologyError(SphparamError):
     """The input is not a single closed, manifold, outward-oriented genus-0 triangle mesh.
 
     Parameters
@@ -13,7 +44,8 @@ class MeshTopologyError(ValueError):
     test : str
         Name of the first failed test, one of ``"shape"``, ``"dtype"``, ``"finite"``, ``"index"``,
         ``"unreferenced"``, ``"degenerate"``, ``"duplicate_faces"``, ``"components"``, ``"boundary"``,
-        ``"nonmanifold_edges"``, ``"nonmanifold_vertices"``, ``"winding"``, ``"genus"``, ``"orientation"``.
+        ``"nonmanifold_edges"``, ``"nonmanifold_vertices"``, ``"winding"``, ``"genus"``, ``"orientation"``
+        (and ``"holes"``, ``"repair"`` for what :func:`sphparam.repair` refuses).
     message : str
         Human-readable explanation, including the count (or genus) where one applies.
     count : int, optional
@@ -22,14 +54,18 @@ class MeshTopologyError(ValueError):
     Examples
     --------
     >>> err = MeshTopologyError("genus", "mesh has genus 1", count=1)
-    >>> err.test, err.count, isinstance(err, ValueError)
-    ('genus', 1, True)
+    >>> err.test, err.count, isinstance(err, SphparamError), isinstance(err, ValueError)
+    ('genus', 1, True, True)
     """
 
     def __init__(self, test: str, message: str, count: int | None = None):
         super().__init__(f"[{test}] {message}")
         self.test = test
+        self.message = message
         self.count = count
+
+    def __reduce__(self):  # picklable (a worker process's error reaches its parent whole)
+        return type(self), (self.test, self.message, self.count)
 
 
 class MeshTypeError(MeshTopologyError, TypeError):
@@ -42,8 +78,25 @@ class MeshTypeError(MeshTopologyError, TypeError):
     """
 
 
-class ParametrizationError(RuntimeError):
+class MeshIOError(SphparamError):
+    """A mesh file that cannot be read or written; the message names the file and the problem.
+
+    Examples
+    --------
+    >>> import sphparam
+    >>> try:
+    ...     sphparam.load_mesh("missing.ply")
+    ... except sphparam.MeshIOError as e:
+    ...     print(e)
+    missing.ply: no such file
+    """
+
+
+class ParametrizationError(SphparamError, RuntimeError):
     """The spherical map could not be made bijective; no folded map is ever returned.
+
+    Both a :class:`SphparamError` (the mesh could not be mapped: the input's limit, not a bug) and, as before, a
+    ``RuntimeError``.
 
     Parameters
     ----------
@@ -64,3 +117,6 @@ class ParametrizationError(RuntimeError):
         super().__init__(message)
         self.S = S
         self.flips = flips
+
+    def __reduce__(self):
+        return type(self), (str(self), self.S, self.flips)

@@ -6,6 +6,7 @@ import igl
 import numpy as np
 
 from ._arrays import as_faces, as_points
+from .errors import SphparamError
 
 __all__ = ["hausdorff"]
 
@@ -58,10 +59,10 @@ def hausdorff(VA, FA, VB, FB, n_samples: int = 200_000, seed: int = 0) -> dict:
     VB = as_points(VB, "VB")
     FB = as_faces(FB, len(VB), "FB")
     if len(FA) == 0 or len(FB) == 0:
-        raise ValueError("hausdorff needs two meshes with at least one face each")
+        raise SphparamError("hausdorff needs two meshes with at least one face each")
     diag = float(np.linalg.norm(VA.max(axis=0) - VA.min(axis=0)))
     if diag == 0.0:
-        raise ValueError("mesh A has a zero bounding box")
+        raise SphparamError("mesh A has a zero bounding box")
     dab = _one_way(VA, FA, VB, FB, n_samples, seed)
     dba = _one_way(VB, FB, VA, FA, n_samples, seed + 1)
     both = np.concatenate([dab, dba])

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .check import _check_arrays, check_mesh
-from .errors import MeshTopologyError
+from .errors import MeshTopologyError, SphparamError
 
 __all__ = ["MAX_FILL_AREA", "fill_holes"]
 
@@ -79,7 +79,7 @@ def fill_holes(V, F, *, max_fill_area: float = MAX_FILL_AREA):
     ([5], True)
     """
     if not 0.0 < max_fill_area <= 1.0:
-        raise ValueError(f"max_fill_area must be in (0, 1], got {max_fill_area!r}")
+        raise SphparamError(f"max_fill_area must be in (0, 1], got {max_fill_area!r}")
     V, F = _check_arrays(V, F)
     V0, F0, vertex_map, merged, dropped = _weld(V, F)
     n = len(V0)

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import MeshIOError
+
 __all__ = ["MeshIOError", "load_mesh", "save_mesh", "atomic_write_bytes", "remove_temporary_files", "MESH_SUFFIXES",
            "MAX_FACES", "MAX_COORDINATE", "MIN_EXTENT"]
 
@@ -22,10 +24,6 @@ MAX_COORDINATE = 1e50
 MIN_EXTENT = 1e-50
 #: (process id, temporary file) of the atomic writes in progress, for :func:`remove_temporary_files`
 _IN_PROGRESS: set[tuple[int, str]] = set()
-
-
-class MeshIOError(ValueError):
-    """A mesh file that cannot be read or written; the message names the file and the problem."""
 
 
 def _one_line(e: BaseException) -> str:

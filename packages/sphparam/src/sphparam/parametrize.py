@@ -10,7 +10,7 @@ import numpy as np
 from . import _kernels as K
 from ._sphere import face_areas, face_det, solid_angles
 from .check import _check_arrays, check_mesh
-from .errors import ParametrizationError
+from .errors import InternalError, ParametrizationError, SphparamError
 
 __all__ = ["DEGREE_TOL", "METHODS", "check_sphere_map", "parametrize"]
 
@@ -20,9 +20,9 @@ METHODS = ("isometric", "conformal", "authalic", "dirichlet")
 # per method: (wsd, warea, kpow). Face energy A·(wsd[0]·‖J‖² + wsd[1]·w_f·‖J⁻¹‖² + warea·area term), with
 # w_f = the curvature weight of the face (``_stretch_weights``, exponent kpow; kpow = 0: w_f = 1)
 _WEIGHTS = {
-    "isometric": (np.array([0.05, 1.0, 0.0]), 0.0, 1.0),
-    "dirichlet": (np.array([1.0, 1.0, 0.0]), 0.0, 0.0),
-    "authalic": (np.array([0.1, 0.1, 0.0]), 1.0, 0.0),
+    "isometric": (np.array([0.05, 1.0]), 0.0, 1.0),
+    "dirichlet": (np.array([1.0, 1.0]), 0.0, 0.0),
+    "authalic": (np.array([0.1, 0.1]), 1.0, 0.0),
 }
 #: cap of the curvature weight: w in [1/cap, cap]
 _CURV_CAP = 10.0
@@ -37,8 +37,6 @@ _EFFORT = {
 }
 
 _TETRA = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]]) / math.sqrt(3.0)
-
-_NEWTON = True
 
 #: Tolerance on ``|sum of solid angles - 4 pi|`` accepted by the final check.
 DEGREE_TOL = 1e-8
@@ -112,8 +110,10 @@ def parametrize(
         If no foldover-free map was found (for the hierarchical methods: a new vertex could not be
         placed even after a retry with ``effort="high"``, never seen on the test meshes;
         ``"conformal"``: the linear map folds, the folded map is in ``err.S``).
-    ValueError
-        For an unknown ``method`` or ``effort``.
+    SphparamError
+        For an unknown ``method`` or ``effort`` (a ``ValueError``).
+    InternalError
+        If an internal invariant of the hierarchy breaks (a bug; never seen).
 
     Examples
     --------
@@ -124,9 +124,9 @@ def parametrize(
     True
     """
     if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        raise SphparamError(f"method must be one of {METHODS}, got {method!r}")
     if effort not in _EFFORT:
-        raise ValueError(f"effort must be one of {tuple(_EFFORT)}, got {effort!r}")
+        raise SphparamError(f"effort must be one of {tuple(_EFFORT)}, got {effort!r}")
     V, F = _check_arrays(V, F)
     check_mesh(V, F)
     if method == "conformal":
@@ -282,17 +282,17 @@ def _hierarchical(V, F, wsd, warea, kpow, seed, eff, progress):
         k_hi = k_lo
         k2 = 4.0 * math.pi / area_level[0]
         nsweep = eff["mid"] if nv > eff["coarse"] else eff["coarse_sweeps"]
-        K.sweeps(nsweep, S, Fw, vf, nvf, alive_v, rest, wsd, warea, k2, tau, _tol(nv), _NEWTON)
+        K.sweeps(nsweep, S, Fw, vf, nvf, alive_v, rest, wsd, warea, k2, tau, _tol(nv))
         if progress is not None:
             progress("refine", 1.0 - k_hi / max(nrec, 1))
     if progress is not None:
         progress("optimize", 0.0)
     k2 = 4.0 * math.pi / area_level[0]
-    K.sweeps(eff["final"], S, Fw, vf, nvf, alive_v, rest, wsd, warea, k2, tau, _tol(n), _NEWTON)
+    K.sweeps(eff["final"], S, Fw, vf, nvf, alive_v, rest, wsd, warea, k2, tau, _tol(n))
     if progress is not None:
         progress("optimize", 1.0)
     if not np.array_equal(Fw, F):  # pragma: no cover - internal invariant
-        raise ParametrizationError("internal error: refinement did not restore the connectivity")
+        raise InternalError("sphparam.parametrize: refinement did not restore the connectivity")
     return S
 
 

@@ -12,6 +12,7 @@ import icosphere
 
 from ._arrays import as_faces, as_points, as_unit_vectors
 from ._raycast import RadialLocator
+from .errors import SphparamError
 
 __all__ = ["Remeshing", "Remesher", "remesh", "RULES", "CELL_ZERO", "CELL_ONE", "CELL_MULTI"]
 
@@ -66,7 +67,7 @@ class Remeshing:
         """
         V2 = np.asarray(V2, dtype=np.float64)
         if V2.ndim not in (1, 2) or V2.shape[0] != self.weights.shape[1]:
-            raise ValueError(f"V2 must have {self.weights.shape[1]} rows (one per input vertex), got {V2.shape}")
+            raise SphparamError(f"V2 must have {self.weights.shape[1]} rows (one per input vertex), got {V2.shape}")
         return np.asarray(self.weights @ V2)
 
     def summary(self) -> dict:
@@ -106,7 +107,7 @@ class Remesher:
     def __call__(self, V, F, S, rule: str = "paper") -> Remeshing:
         """Remesh ``(V, F)`` with spherical map ``S``; see :func:`remesh`."""
         if rule not in RULES:
-            raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
+            raise SphparamError(f"rule must be one of {RULES}, got {rule!r}")
         V = as_points(V, "V")
         n = len(V)
         F = as_faces(F, n)

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .check import _check_arrays
-from .errors import MeshTopologyError
+from .errors import InternalError, MeshTopologyError, SphparamError
 from .hausdorff import hausdorff
 from .holes import MAX_FILL_AREA, fill_holes
 from .validate import validate_mesh
@@ -224,14 +224,14 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not 16 <= resolution <= 256:
-        raise ValueError(f"resolution must be an integer in 16..256, got {resolution!r}")
+        raise SphparamError(f"resolution must be an integer in 16..256, got {resolution!r}")
     if target_faces is not None and (isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer))
                                      or target_faces < 4):
-        raise ValueError(f"target_faces must be an integer >= 4 or None, got {target_faces!r}")
+        raise SphparamError(f"target_faces must be an integer >= 4 or None, got {target_faces!r}")
     if mode not in MODES:
-        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        raise SphparamError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if force and mode == "holes":
-        raise ValueError("force rebuilds through the voxels: it needs mode='voxel' or 'auto', not 'holes'")
+        raise SphparamError("force rebuilds through the voxels: it needs mode='voxel' or 'auto', not 'holes'")
     V, F = _check_arrays(V, F)
     used = np.unique(F)
     remap = np.full(len(V), -1, dtype=np.int64)
@@ -906,8 +906,8 @@ def _check_sphere(V: np.ndarray, F: np.ndarray) -> None:
     counts = np.diff(np.r_[starts, len(key)])
     chi = len(V) - len(starts) + len(F)
     if not (np.all(counts == 2) and chi == 2):  # pragma: no cover - would be a bug in the digital topology
-        raise MeshTopologyError("repair", f"internal error: the voxel surface is not a sphere "
-                                          f"(Euler characteristic {chi}, {int((counts != 2).sum())} bad edges)")
+        raise InternalError(f"repair: the voxel surface is not a sphere (Euler characteristic {chi}, "
+                            f"{int((counts != 2).sum())} bad edges)")
 
 
 def _solid_genus(M: np.ndarray) -> int:

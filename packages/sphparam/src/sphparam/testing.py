@@ -11,6 +11,7 @@ import numpy as np
 import trimesh
 
 from ._sphere import face_areas
+from .errors import SphparamError
 
 __all__ = [
     "add_normal_noise",
@@ -164,7 +165,7 @@ def add_normal_noise(V, F, scale: float = 0.5, seed: int = 0):
     rng = np.random.default_rng(seed)
     out = V + N * rng.normal(scale=scale * mean_edge, size=(len(V), 1))
     if face_areas(out, F).min() <= 0:  # pragma: no cover - vanishingly unlikely
-        raise RuntimeError("noise produced a zero-area face; use another seed")
+        raise SphparamError("noise produced a zero-area face; use another seed")
     return out
 
 

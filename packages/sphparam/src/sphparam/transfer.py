@@ -10,6 +10,7 @@ import icosphere
 
 from ._arrays import as_unit_vectors
 from ._raycast import RadialLocator
+from .errors import SphparamError
 
 __all__ = ["transfer_back"]
 
@@ -54,7 +55,7 @@ def transfer_back(remeshing, S, values) -> np.ndarray:
     n_ico = icosphere.n_vertices(r)
     values = np.asarray(values, dtype=np.float64)
     if values.shape[:1] != (n_ico,):
-        raise ValueError(f"values must have {n_ico} rows (one per icosphere vertex at r={r}), got {values.shape}")
+        raise SphparamError(f"values must have {n_ico} rows (one per icosphere vertex at r={r}), got {values.shape}")
     S = np.asarray(S)
     S = as_unit_vectors(S, "S", S.shape[0] if S.ndim == 2 else -1)
     loc = _icosphere_locator(int(r))

@@ -12,6 +12,8 @@ import numba as nb
 import numpy as np
 from scipy import sparse
 
+from imdnet.errors import ImdnetError
+
 __all__ = [
     "validate_mesh",
     "check_positive",
@@ -47,7 +49,7 @@ def validate_mesh(V: object, F: object) -> tuple[np.ndarray, np.ndarray]:
     ------
     TypeError
         If ``V`` is not of a real numeric dtype or ``F`` not of an integer dtype (bool, complex, object fail).
-    ValueError
+    ImdnetError
         On a wrong shape, an empty mesh, non-finite coordinates or face indices outside ``0..n-1``.
 
     Examples
@@ -59,23 +61,23 @@ def validate_mesh(V: object, F: object) -> tuple[np.ndarray, np.ndarray]:
     >>> validate_mesh(V, np.zeros((120, 4), dtype=int))
     Traceback (most recent call last):
     ...
-    ValueError: F must be (m, 3) int, got (120, 4)
+    imdnet.errors.ImdnetError: F must be (m, 3) int, got (120, 4)
     """
     V_in, F_in = np.asarray(V), np.asarray(F)
     if V_in.dtype.kind not in "fiu":
         raise TypeError(f"V must be (n, 3) float, got dtype {V_in.dtype}")
     if V_in.ndim != 2 or V_in.shape[1] != 3 or V_in.shape[0] == 0:
-        raise ValueError(f"V must be (n, 3) float with n > 0, got {V_in.shape}")
+        raise ImdnetError(f"V must be (n, 3) float with n > 0, got {V_in.shape}")
     if F_in.dtype.kind not in "iu":
         raise TypeError(f"F must be (m, 3) int, got dtype {F_in.dtype}")
     if F_in.ndim != 2 or F_in.shape[1] != 3 or F_in.shape[0] == 0:
-        raise ValueError(f"F must be (m, 3) int, got {F_in.shape}")
+        raise ImdnetError(f"F must be (m, 3) int, got {F_in.shape}")
     V_out = np.array(V_in, dtype=np.float64, order="C", copy=True)
     if not np.all(np.isfinite(V_out)):
-        raise ValueError(f"V must be finite, got {int(np.count_nonzero(~np.isfinite(V_out)))} non-finite coordinates")
+        raise ImdnetError(f"V must be finite, got {int(np.count_nonzero(~np.isfinite(V_out)))} non-finite coordinates")
     lo, hi = int(F_in.min()), int(F_in.max())
     if lo < 0 or hi >= V_out.shape[0]:
-        raise ValueError(f"F must index vertices 0..{V_out.shape[0] - 1}, got indices {lo}..{hi}")
+        raise ImdnetError(f"F must index vertices 0..{V_out.shape[0] - 1}, got indices {lo}..{hi}")
     return V_out, np.ascontiguousarray(F_in, dtype=np.int64)
 
 
@@ -86,7 +88,7 @@ def check_positive(value: object, name: str) -> float:
     ------
     TypeError
         If ``value`` is not a real number (``bool`` is rejected).
-    ValueError
+    ImdnetError
         If it is not finite or not positive.
 
     Examples
@@ -96,12 +98,12 @@ def check_positive(value: object, name: str) -> float:
     >>> check_positive(0, "sigma_s")
     Traceback (most recent call last):
     ...
-    ValueError: sigma_s must be finite and > 0, got 0
+    imdnet.errors.ImdnetError: sigma_s must be finite and > 0, got 0
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value}")
+        raise ImdnetError(f"{name} must be finite and > 0, got {value}")
     return float(value)
 
 
@@ -112,7 +114,7 @@ def check_iterations(value: object, name: str) -> int:
     ------
     TypeError
         If ``value`` is not an integer (``bool`` and ``float`` are rejected).
-    ValueError
+    ImdnetError
         If it is negative.
 
     Examples
@@ -122,12 +124,12 @@ def check_iterations(value: object, name: str) -> int:
     >>> check_iterations(-1, "vertex_iters")
     Traceback (most recent call last):
     ...
-    ValueError: vertex_iters must be >= 0, got -1
+    imdnet.errors.ImdnetError: vertex_iters must be >= 0, got -1
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be a non-negative int, got {type(value).__name__}")
     if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value}")
+        raise ImdnetError(f"{name} must be >= 0, got {value}")
     return int(value)
 
 
@@ -210,7 +212,7 @@ def face_adjacency(F: np.ndarray, n_vertices: int, kind: str = "edge") -> sparse
     (3, 11, 12)
     """
     if kind not in ("edge", "vertex"):
-        raise ValueError(f"kind must be 'edge' or 'vertex', got {kind!r}")
+        raise ImdnetError(f"kind must be 'edge' or 'vertex', got {kind!r}")
     m = F.shape[0]
     M = sparse.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), F.ravel())), shape=(m, n_vertices))
     M.sum_duplicates()

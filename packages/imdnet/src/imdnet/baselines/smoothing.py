@@ -14,6 +14,8 @@ import igl
 import numpy as np
 from scipy import sparse
 
+from imdnet.errors import ImdnetError
+
 from ._mesh import check_iterations, check_positive, validate_mesh, vertex_adjacency
 
 __all__ = ["laplacian_smoothing", "taubin_smoothing"]
@@ -77,7 +79,7 @@ def laplacian_smoothing(V: np.ndarray, F: np.ndarray, iterations: int = 10, lamb
     ------
     TypeError
         On non-numeric ``V`` / ``F`` or parameters of the wrong type.
-    ValueError
+    ImdnetError
         On bad shapes or indices, ``lamb <= 0``, negative ``iterations`` or an unknown ``weights``.
 
     Examples
@@ -96,7 +98,7 @@ def laplacian_smoothing(V: np.ndarray, F: np.ndarray, iterations: int = 10, lamb
     if not isinstance(weights, str):
         raise TypeError(f"weights must be one of {WEIGHTS}, got {type(weights).__name__}")
     if weights not in WEIGHTS:
-        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        raise ImdnetError(f"weights must be one of {WEIGHTS}, got {weights!r}")
     if iterations == 0:
         return X
     U, has = _uniform_operator(F, X.shape[0])
@@ -138,7 +140,7 @@ def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float 
     ------
     TypeError
         On non-numeric ``V`` / ``F`` or parameters of the wrong type.
-    ValueError
+    ImdnetError
         On bad shapes or indices, ``lamb <= 0``, ``mu >= -lamb`` or negative ``iterations``.
 
     Examples
@@ -155,7 +157,7 @@ def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float 
     if isinstance(mu, bool) or not isinstance(mu, numbers.Real):
         raise TypeError(f"mu must be a real number, got {type(mu).__name__}")
     if not (math.isfinite(mu) and mu < -lamb):
-        raise ValueError(f"mu must be finite and < -lamb = {-lamb} (0 < lamb < -mu), got {mu}")
+        raise ImdnetError(f"mu must be finite and < -lamb = {-lamb} (0 < lamb < -mu), got {mu}")
     iterations = check_iterations(iterations, "iterations")
     if iterations == 0:
         return X

@@ -10,22 +10,39 @@ from pathlib import Path
 
 import numpy as np
 
+from imdnet.errors import ImdnetError, ShapeBuildError
 from imdnet.io import atomic_write_bytes, save_npz
 
-__all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FORMAT", "PARAMETRIZATION"]
+__all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FORMAT", "PARAMETRIZATION",
+           "UNRECORDED_PARAMETRIZATION", "stored_parametrization"]
 
 FORMAT = "imdnet-shape-1"
 
-#: The spherical parametrization of the whole denoising pipeline (datasets, noisy training samples, ``denoise``,
-#: benchmarks): the plain symmetric-Dirichlet map. ``sphparam``'s default ``"isometric"`` map weights its stretch
-#: by the surface curvature, which on a *noisy* input follows the noise (measured with the shipped model, r=6,
-#: 6 held-out meshes, b = 0.1: icosphere-domain E_θ 10.4° with this map, 19.0° with the curvature-weighted
-#: one); it is the better choice for remeshing clean meshes (``imd remesh``), this one for denoising.
+#: The spherical parametrization new datasets are built with (recorded in every stored shape, then in the model
+#: files trained on them, and used by :func:`imdnet.denoise.run` for that model): the plain symmetric-Dirichlet
+#: map. ``sphparam``'s default ``"isometric"`` map weights its stretch by the surface curvature, which on a
+#: *noisy* input follows the noise (docs/experiments.md); it is the better choice for remeshing clean meshes
+#: (``imd remesh``), this one for denoising.
 PARAMETRIZATION = "dirichlet"
+#: The map of the stored shapes and model files that do not record one: all of them were made with the
+#: Dirichlet map (the shipped default model among them).
+UNRECORDED_PARAMETRIZATION = "dirichlet"
 
 
-class ShapeBuildError(ValueError):
-    """A source shape that cannot enter the dataset (the message says why)."""
+def stored_parametrization(meta: dict) -> str:
+    """The spherical map method recorded in a stored shape's or a model file's metadata.
+
+    Examples
+    --------
+    >>> stored_parametrization({"parametrization": "isometric"}), stored_parametrization({})
+    ('isometric', 'dirichlet')
+    """
+    from sphparam import METHODS
+
+    method = meta.get("parametrization", UNRECORDED_PARAMETRIZATION)
+    if method not in METHODS:
+        raise ImdnetError(f"unknown spherical map {method!r} in the metadata (expected one of {', '.join(METHODS)})")
+    return method
 
 
 def find_meshes(sources) -> list[Path]:
@@ -75,7 +92,8 @@ def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
         lo, hi = V.min(axis=0), V.max(axis=0)
         V = (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
         S = sphparam.parametrize(V, F, method=PARAMETRIZATION, seed=seed)
-    except (ValueError, RuntimeError) as e:  # MeshIOError, MeshTopologyError, ParametrizationError
+    except sphparam.SphparamError as e:  # MeshIOError, MeshTopologyError, ParametrizationError: the input's
+        # fault, recorded as a failed shape; anything else (InternalError, a bug, an OSError) stops the build
         raise ShapeBuildError(f"{path.name}: {' '.join(str(e).split())}") from None
     rm = remesh(V, F, S, r)
     W = rm.weights.tocsr()
@@ -95,7 +113,7 @@ def _is_complete(path: Path, r: int) -> bool:
         with np.load(path, allow_pickle=False) as z:  # reads only the small meta member, not the arrays
             meta = json.loads(z["meta"].tobytes())
         return meta.get("format") == FORMAT and meta.get("r") == r and \
-            meta.get("parametrization", "dirichlet") == PARAMETRIZATION
+            meta.get("parametrization", UNRECORDED_PARAMETRIZATION) == PARAMETRIZATION
     except Exception:  # noqa: BLE001 - any unreadable file is rebuilt
         return False
 

@@ -5,13 +5,19 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 import torch
 
+from imdnet.errors import ImdnetError
 from imdnet.io import load_npz
 
-__all__ = ["DenoisingSamples", "random_rotation", "split_shapes", "load_shape"]
+__all__ = ["DenoisingSamples", "random_rotation", "split_shapes", "load_shape", "PARAM_SOURCES", "ParamSource"]
+
+#: Where the spherical map of a training sample comes from (see :class:`DenoisingSamples`).
+ParamSource = Literal["clean", "noisy"]
+PARAM_SOURCES: tuple[str, ...] = get_args(ParamSource)
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -44,7 +50,7 @@ def split_shapes(names, val_fraction: float = 0.2, seed: int = 0) -> tuple[list[
     """
     names = sorted(set(names))
     if not 0.0 <= val_fraction < 1.0:
-        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+        raise ImdnetError(f"val_fraction must be in [0, 1), got {val_fraction}")
     ranked = sorted(names, key=lambda n: hashlib.sha256(f"{seed}:{n}".encode()).hexdigest())
     n_val = int(round(val_fraction * len(names)))
     if len(names) >= 2 and val_fraction > 0:
@@ -86,7 +92,8 @@ class DenoisingSamples(torch.utils.data.Dataset):
         Ignore the epoch (a validation set: the same samples every time).
     param_source : {"clean", "noisy"}
         ``"clean"`` (default): the stored map of the clean shape. ``"noisy"``: parametrize every noisy copy
-        afresh, as the paper does (seconds per sample instead of milliseconds).
+        afresh with the stored shape's spherical map method, as the paper does (seconds per sample instead of
+        milliseconds).
 
     Returns (per item)
     ------------------
@@ -96,12 +103,12 @@ class DenoisingSamples(torch.utils.data.Dataset):
 
     def __init__(self, files, r: int, noise_levels=(0.1, 0.2, 0.5), samples_per_shape: int = 1, seed: int = 0,
                  rotate: bool = True, fixed: bool = False, param_source: str = "clean"):
-        if param_source not in ("clean", "noisy"):
-            raise ValueError(f"param_source must be 'clean' or 'noisy', got {param_source!r}")
+        if param_source not in PARAM_SOURCES:
+            raise ImdnetError(f"param_source must be 'clean' or 'noisy', got {param_source!r}")
         self.param_source = param_source
         self.files = [Path(f) for f in files]
         if not self.files:
-            raise ValueError("DenoisingSamples needs at least one stored shape")
+            raise ImdnetError("DenoisingSamples needs at least one stored shape")
         self.r = int(r)
         self.noise_levels = tuple(float(b) for b in noise_levels)
         self.samples_per_shape = int(samples_per_shape)
@@ -122,6 +129,24 @@ class DenoisingSamples(torch.utils.data.Dataset):
             self._shapes[k] = load_shape(self.files[k])
         return self._shapes[k]
 
+    @property
+    def parametrization(self) -> str:
+        """The spherical map method (:func:`sphparam.parametrize`'s ``method``) the shapes were built with (loads
+        every shape; they are kept for the samples).
+
+        Raises
+        ------
+        ImdnetError
+            If the shapes were built with different maps.
+        """
+        from .build import stored_parametrization
+
+        maps = {stored_parametrization(self._shape(k)["meta"]) for k in range(len(self.files))}
+        if len(maps) > 1:
+            raise ImdnetError(f"the stored shapes were built with different spherical maps ({', '.join(sorted(maps))})"
+                             ": rebuild them with `imd dataset build`")
+        return maps.pop()
+
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, float]:
         """Sample ``i`` as float64 numpy arrays ``(noisy, clean, b)``."""
         from imdnet.noise import gaussian_normal_noise
@@ -137,9 +162,9 @@ class DenoisingSamples(torch.utils.data.Dataset):
         if self.param_source == "noisy":
             import sphparam
 
-            from .build import PARAMETRIZATION
+            from .build import stored_parametrization
 
-            S = sphparam.parametrize(noisy_V, sh["F"], method=PARAMETRIZATION, seed=self.seed)
+            S = sphparam.parametrize(noisy_V, sh["F"], method=stored_parametrization(sh["meta"]), seed=self.seed)
         S = S @ random_rotation(rng).T if self.rotate else S
         if self._remesher is None or self._remesher.r != self.r:
             self._remesher = Remesher(self.r)

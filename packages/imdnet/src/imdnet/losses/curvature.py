@@ -47,6 +47,8 @@ import numpy as np
 import torch
 from torch.autograd.function import once_differentiable
 
+from imdnet.errors import ImdnetError
+
 from .position import _check_vertex_pair, _check_vertices
 
 __all__ = ["EdgeTopology", "curvature_loss", "edge_mean_curvature", "edge_topology"]
@@ -118,7 +120,7 @@ def _validate_faces(faces: object) -> torch.Tensor:
     ------
     TypeError
         If ``faces`` is neither a tensor nor an array, or its dtype is not an integer type.
-    ValueError
+    ImdnetError
         If the shape is not ``(F, 3)`` with ``F > 0`` or an index is negative.
     """
     if isinstance(faces, np.ndarray):
@@ -132,9 +134,9 @@ def _validate_faces(faces: object) -> torch.Tensor:
     else:
         raise TypeError(f"faces must be a torch.Tensor or numpy array, got {type(faces).__name__}")
     if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0:
-        raise ValueError(f"faces must be (F, 3) int with F > 0, got {tuple(faces.shape)}")
+        raise ImdnetError(f"faces must be (F, 3) int with F > 0, got {tuple(faces.shape)}")
     if bool((faces < 0).any()):
-        raise ValueError("faces must have non-negative vertex indices, got a negative index")
+        raise ImdnetError("faces must have non-negative vertex indices, got a negative index")
     return faces
 
 
@@ -144,7 +146,7 @@ def _build_topology(faces: torch.Tensor) -> EdgeTopology:
     f = faces.cpu().numpy()  # (F, 3)
     if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
         bad = int(np.flatnonzero((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0]))[0])
-        raise ValueError(f"faces must not repeat a vertex within a face, face {bad} is {f[bad].tolist()}")
+        raise ImdnetError(f"faces must not repeat a vertex within a face, face {bad} is {f[bad].tolist()}")
     n = int(f.max()) + 1
     src = f.reshape(-1)  # half-edge h = 3·face + corner runs src[h] -> dst[h]
     dst = f[:, [1, 2, 0]].reshape(-1)
@@ -157,13 +159,13 @@ def _build_topology(faces: torch.Tensor) -> EdgeTopology:
         i = int(np.flatnonzero(counts != 2)[0])
         a, b = divmod(int(uniq[i]), n)
         kind = "a boundary edge" if counts[i] == 1 else "a non-manifold edge"
-        raise ValueError(f"faces must describe a closed manifold mesh (every edge in exactly 2 faces); "
-                         f"edge ({a}, {b}) is {kind} in {counts[i]} face(s)")
+        raise ImdnetError(f"faces must describe a closed manifold mesh (every edge in exactly 2 faces); "
+                          f"edge ({a}, {b}) is {kind} in {counts[i]} face(s)")
     first, second = order[0::2], order[1::2]
     if np.any(src[first] == src[second]):
         i = int(np.flatnonzero(src[first] == src[second])[0])
-        raise ValueError(f"faces must be consistently oriented; faces {first[i] // 3} and {second[i] // 3} both "
-                         f"traverse edge ({src[first[i]]}, {dst[first[i]]}) in the same direction")
+        raise ImdnetError(f"faces must be consistently oriented; faces {first[i] // 3} and {second[i] // 3} both "
+                          f"traverse edge ({src[first[i]]}, {dst[first[i]]}) in the same direction")
     edges = np.stack([src[first], dst[first]], axis=1)
     edge_faces = np.stack([first // 3, second // 3], axis=1)
     n_half, n_edges = src.size, first.size
@@ -232,7 +234,7 @@ def edge_topology(faces: object) -> EdgeTopology:
     ------
     TypeError
         If ``faces`` is not an integer tensor or array.
-    ValueError
+    ImdnetError
         If ``faces`` is not ``(F, 3)``, has a negative index or a face repeating a vertex, has a boundary or
         non-manifold edge, or is not consistently oriented.
 
@@ -272,14 +274,14 @@ def _check_eps(eps: object) -> float:
     if isinstance(eps, bool) or not isinstance(eps, numbers.Real):
         raise TypeError(f"eps must be a real number, got {type(eps).__name__}")
     if not (eps >= 0 and np.isfinite(eps)):
-        raise ValueError(f"eps must be finite and >= 0, got {eps}")
+        raise ImdnetError(f"eps must be finite and >= 0, got {eps}")
     return float(eps)
 
 
 def _topology_for(V: torch.Tensor, faces: object, name: str = "pred") -> EdgeTopology:
     topo = edge_topology(faces).to(V.device)
     if V.shape[1] < topo.min_vertices:
-        raise ValueError(f"faces index vertex {topo.min_vertices - 1} but {name} has only {V.shape[1]} vertices")
+        raise ImdnetError(f"faces index vertex {topo.min_vertices - 1} but {name} has only {V.shape[1]} vertices")
     return topo
 
 
@@ -439,7 +441,7 @@ def edge_mean_curvature(V: torch.Tensor, faces: object, eps: float = DEFAULT_EPS
 
     Raises
     ------
-    TypeError, ValueError
+    TypeError, ImdnetError
         On bad ``V``, ``faces`` or ``eps`` (see :func:`edge_topology`), or if ``faces`` index a vertex that
         ``V`` lacks.
 
@@ -491,7 +493,7 @@ def curvature_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, eps:
 
     Raises
     ------
-    TypeError, ValueError
+    TypeError, ImdnetError
         On bad inputs (see :func:`position_loss` and :func:`edge_topology`).
 
     Examples

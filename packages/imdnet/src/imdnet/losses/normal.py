@@ -22,6 +22,8 @@ import numbers
 
 import torch
 
+from imdnet.errors import ImdnetError
+
 from .curvature import DEFAULT_EPS, _check_eps, _face_normals, _topology_for
 from .position import _check_vertex_pair
 
@@ -35,7 +37,7 @@ def _check_delta(delta: object) -> float:
     if isinstance(delta, bool) or not isinstance(delta, numbers.Real):
         raise TypeError(f"delta must be a real number, got {type(delta).__name__}")
     if not (math.isfinite(delta) and delta > 0):
-        raise ValueError(f"delta must be finite and > 0, got {delta}")
+        raise ImdnetError(f"delta must be finite and > 0, got {delta}")
     return float(delta)
 
 
@@ -79,7 +81,7 @@ def normal_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, delta: 
     ------
     TypeError
         If ``delta`` is not a real number, or on bad tensors (see :func:`~imdnet.losses.position_loss`).
-    ValueError
+    ImdnetError
         If ``delta`` is not finite and positive, or on bad shapes / faces.
 
     Examples

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import torch
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["position_loss"]
 
 
@@ -16,7 +18,7 @@ def _check_vertices(x: object, name: str) -> torch.Tensor:
     ------
     TypeError
         If ``x`` is not a floating-point torch tensor.
-    ValueError
+    ImdnetError
         If ``x`` is not ``(B, N_v, 3)`` or ``(N_v, 3)`` with ``N_v > 0``.
     """
     if not isinstance(x, torch.Tensor):
@@ -24,7 +26,7 @@ def _check_vertices(x: object, name: str) -> torch.Tensor:
     if not torch.is_floating_point(x):
         raise TypeError(f"{name} must be a floating-point tensor, got {x.dtype}")
     if x.ndim not in (2, 3) or x.shape[-1] != 3 or x.shape[-2] == 0:
-        raise ValueError(f"{name} must be (B, N_v, 3) or (N_v, 3) with N_v > 0, got {tuple(x.shape)}")
+        raise ImdnetError(f"{name} must be (B, N_v, 3) or (N_v, 3) with N_v > 0, got {tuple(x.shape)}")
     if x.dtype in (torch.float16, torch.bfloat16):
         x = x.float()
     return x.unsqueeze(0) if x.ndim == 2 else x
@@ -39,15 +41,16 @@ def _check_vertex_pair(pred: object, target: object) -> tuple[torch.Tensor, torc
     ------
     TypeError
         If either argument is not a floating-point torch tensor.
-    ValueError
+    ImdnetError
         If the shapes or devices differ, or a shape is not ``(B, N_v, 3)`` / ``(N_v, 3)``.
     """
     p = _check_vertices(pred, "pred")
     t = _check_vertices(target, "target")
     if pred.shape != target.shape:
-        raise ValueError(f"pred and target must have the same shape, got {tuple(pred.shape)} and {tuple(target.shape)}")
+        raise ImdnetError(f"pred and target must have the same shape, got {tuple(pred.shape)} and "
+                          f"{tuple(target.shape)}")
     if p.device != t.device:
-        raise ValueError(f"pred and target must be on the same device, got {p.device} and {t.device}")
+        raise ImdnetError(f"pred and target must be on the same device, got {p.device} and {t.device}")
     dtype = torch.promote_types(p.dtype, t.dtype)
     return p.to(dtype), t.to(dtype)
 
@@ -77,7 +80,7 @@ def position_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     ------
     TypeError
         If an argument is not a floating-point tensor.
-    ValueError
+    ImdnetError
         If the shapes differ or are not ``(B, N_v, 3)`` / ``(N_v, 3)``.
 
     Examples

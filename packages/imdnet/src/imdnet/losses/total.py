@@ -9,6 +9,8 @@ from typing import NamedTuple
 
 import torch
 
+from imdnet.errors import ImdnetError
+
 from .curvature import DEFAULT_EPS, _check_eps, _curvature_mse, _topology_for
 from .normal import DEFAULT_DELTA, _check_delta, _normal_term
 from .position import _check_vertex_pair
@@ -61,7 +63,7 @@ def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: f
     TypeError
         If ``alpha``, ``beta`` or ``delta`` is not a real number, or on bad tensors (see
         :func:`~imdnet.losses.position_loss`).
-    ValueError
+    ImdnetError
         If ``alpha`` or ``beta`` is negative or not finite, ``delta`` not positive, or on bad shapes / faces.
 
     Examples
@@ -82,7 +84,7 @@ def total_loss(pred: torch.Tensor, target: torch.Tensor, faces: object, alpha: f
         if isinstance(w, bool) or not isinstance(w, numbers.Real):
             raise TypeError(f"{name} must be a real number, got {type(w).__name__}")
         if not (math.isfinite(w) and w >= 0):
-            raise ValueError(f"{name} must be finite and >= 0, got {w}")
+            raise ImdnetError(f"{name} must be finite and >= 0, got {w}")
     eps = _check_eps(eps)
     delta = _check_delta(delta)
     pred, target = _check_vertex_pair(pred, target)  # (B, N_v, 3)

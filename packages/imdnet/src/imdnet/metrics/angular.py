@@ -7,6 +7,7 @@ import math
 import numpy as np
 import torch
 
+from imdnet.errors import ImdnetError
 from imdnet.losses.curvature import _validate_faces
 from imdnet.losses.position import _check_vertex_pair
 
@@ -103,7 +104,7 @@ def angular_error(pred: object, target: object, faces: object) -> object:
     p, t, numpy_in, batched = _as_tensor_pair(pred, target)
     faces = _validate_faces(faces).to(p.device)
     if int(faces.max()) >= p.shape[1]:
-        raise ValueError(f"faces index vertex {int(faces.max())} but pred has only {p.shape[1]} vertices")
+        raise ImdnetError(f"faces index vertex {int(faces.max())} but pred has only {p.shape[1]} vertices")
     out_dtype = p.dtype
     if p.device.type != "mps":  # float64 so that float32 inputs do not get arccos's 0.02-degree floor
         p, t = p.double(), t.double()

@@ -1,5 +1,5 @@
 """IMD-Net models."""
 
-from .imdnet import ARCHS, FEATURES, PAPER_WIDTHS, IMDNet
+from .imdnet import ARCHS, PAPER_WIDTHS, Arch, IMDNet, check_architecture
 
-__all__ = ["ARCHS", "FEATURES", "IMDNet", "PAPER_WIDTHS"]
+__all__ = ["ARCHS", "Arch", "IMDNet", "PAPER_WIDTHS", "check_architecture"]

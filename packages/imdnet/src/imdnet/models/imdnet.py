@@ -2,18 +2,49 @@
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
+import numpy as np
 import torch
 from torch import nn
 
 import icoconv
 import icosphere
+from imdnet.errors import ImdnetError
 
-__all__ = ["IMDNet", "ARCHS", "FEATURES", "PAPER_WIDTHS"]
+__all__ = ["IMDNet", "Arch", "ARCHS", "PAPER_WIDTHS", "check_architecture"]
 
-ARCHS = ("cunet", "unet", "ae", "convnet")
-#: Input features: the paper's positions, or positions plus their scale-free umbrella Laplacian.
-FEATURES = ("positions", "laplacian")
+#: The architectures (see :class:`IMDNet`); ``ARCHS`` lists them.
+Arch = Literal["cunet", "unet", "ae", "convnet"]
+ARCHS: tuple[str, ...] = get_args(Arch)
 PAPER_WIDTHS = (28, 44, 71, 114)
+
+
+def check_architecture(r, widths, arch: str) -> tuple[int, ...]:
+    """Check the architecture arguments of :class:`IMDNet` (also those of a training run, before it reads
+    anything) and return ``widths`` as a tuple of int.
+
+    Raises
+    ------
+    ImdnetError
+        An unknown ``arch``, a width that is not a positive integer, or ``r`` too small for the depth
+        (``r - (len(widths) - 1) >= 1`` for the archs that go down a level per block).
+
+    Examples
+    --------
+    >>> check_architecture(6, [28, 44, 71, 114], "cunet")
+    (28, 44, 71, 114)
+    """
+    if arch not in ARCHS:
+        raise ImdnetError(f"arch must be one of {ARCHS}, got {arch!r}")
+    if isinstance(widths, (str, bytes)) or not all(isinstance(w, (int, np.integer)) and not isinstance(w, bool)
+                                                   for w in widths) or len(widths) < 1 or min(widths) < 1:
+        raise ImdnetError(f"widths must be positive integers (the features per level), got {widths!r}")
+    widths = tuple(int(w) for w in widths)
+    depth = len(widths) - 1
+    if isinstance(r, bool) or not isinstance(r, int) or r < 1 or (arch != "convnet" and r - depth < 1):
+        raise ImdnetError(f"r={r} is too small for depth {depth} (need r - depth >= 1)")
+    return widths
 
 
 class _Block(nn.Sequential):
@@ -61,15 +92,6 @@ class IMDNet(nn.Module):
     arch : {"cunet", "unet", "ae", "convnet"}
     in_channels : int
         3 (positions); more channels (e.g. normals) are appended as further scalar inputs.
-    features : {"positions", "laplacian"}
-        ``"positions"`` (the paper): the normalised positions are the input. ``"laplacian"``: 3 more input
-        channels, the umbrella Laplacian ``x_i - mean of its 5 or 6 neighbours`` divided by the mesh's mean
-        edge length. Noise on a bounding-box-normalised mesh is ~1e-3 of the positions' magnitude; the
-        Laplacian shows it at order 0.1 - 1, independent of the mesh's resolution. It commutes with the grid
-        rotations (the one-ring is permuted with the vertices), so the network stays exactly equivariant.
-        Unlike the positions, the feature depends on the grid's resolution (``|δ|/edge ~ edge·κ`` on a smooth
-        surface), so such a model is meant to run at the level it was trained at (measured: a model trained at
-        r=5 gave 21° at r=5 and 36° at r=6 on the held-out shared meshes at b = 0.1).
     vertex_mode : {"mean", "zero"}
         Value at the 12 pentagon vertices inside the network (``"mean"``: of the 5 neighbours; ``"zero"`` would
         freeze the 10 atlas pentagons).
@@ -84,32 +106,18 @@ class IMDNet(nn.Module):
     """
 
     def __init__(self, r: int = 6, widths=PAPER_WIDTHS, arch: str = "cunet", in_channels: int = 3,
-                 vertex_mode: str = "mean", features: str = "positions"):
+                 vertex_mode: str = "mean"):
         super().__init__()
-        widths = tuple(int(w) for w in widths)
-        if arch not in ARCHS:
-            raise ValueError(f"arch must be one of {ARCHS}, got {arch!r}")
-        if len(widths) < 1 or min(widths) < 1:
-            raise ValueError(f"widths must be positive feature counts, got {widths}")
+        widths = check_architecture(r, widths, arch)
         depth = len(widths) - 1
         pooling = arch != "convnet"
-        if not isinstance(r, int) or r < 1 or (pooling and r - depth < 1):
-            raise ValueError(f"r={r} is too small for depth {depth} (need r - depth >= 1)")
         if in_channels < 3:
-            raise ValueError(f"in_channels must be >= 3 (positions first), got {in_channels}")
-        if features not in FEATURES:
-            raise ValueError(f"features must be one of {FEATURES}, got {features!r}")
+            raise ImdnetError(f"in_channels must be >= 3 (positions first), got {in_channels}")
         self.r, self.widths, self.arch, self.in_channels, self.vertex_mode = r, widths, arch, in_channels, vertex_mode
-        self.features = features
-        if features == "laplacian":
-            ring = torch.tensor(icosphere.neighbors(r))
-            self.register_buffer("_ring", ring.clamp_min(0), persistent=False)
-            self.register_buffer("_ring_mask", (ring >= 0).to(torch.get_default_dtype()), persistent=False)
         stride = 2 if pooling else 1
         levels = [r - k if pooling else r for k in range(depth + 1)]
         self.levels = levels
-        stem_in = in_channels + (3 if features == "laplacian" else 0)
-        self.stem = _Block(stem_in, widths[0], r, in_kind="scalar", vertex_mode=vertex_mode)
+        self.stem = _Block(in_channels, widths[0], r, in_kind="scalar", vertex_mode=vertex_mode)
         self.down = nn.ModuleList(
             _Block(widths[k - 1], widths[k], levels[k - 1], stride=stride, vertex_mode=vertex_mode)
             for k in range(1, depth + 1))
@@ -141,19 +149,9 @@ class IMDNet(nn.Module):
         diag = (x.amax(dim=1) - x.amin(dim=1)).norm(dim=-1).clamp_min(torch.finfo(x.dtype).tiny)
         return centre, diag[:, None, None]
 
-    def laplacian(self, xn: torch.Tensor) -> torch.Tensor:
-        """Umbrella Laplacian of ``xn`` ``(B, N_v, 3)`` over the icosphere one-rings, / the mean edge length."""
-        mask = self._ring_mask.to(xn.dtype)  # (N_v, 6)
-        nb = xn[:, self._ring]  # (B, N_v, 6, 3)
-        mean = (nb * mask[..., None]).sum(dim=2) / mask.sum(dim=1)[:, None]
-        edge = ((nb - xn[:, :, None]).norm(dim=-1) * mask).sum(dim=(1, 2)) / mask.sum()
-        return (xn - mean) / edge.clamp_min(torch.finfo(xn.dtype).tiny)[:, None, None]
-
     def displacement(self, xn: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
         """Network displacement for normalised positions ``xn`` ``(B, N_v, 3)`` (+ optional extra channels)."""
-        feats = [xn] + ([self.laplacian(xn)] if self.features == "laplacian" else []) + \
-            ([] if extra is None else [extra])
-        feats = torch.cat(feats, dim=-1) if len(feats) > 1 else xn
+        feats = xn if extra is None else torch.cat([xn, extra], dim=-1)
         a = icoconv.to_atlas(feats.transpose(1, 2).contiguous(), self.r)  # (B, C_in, 1, 5, H, W)
         skips = [self.stem(a)]
         for block in self.down:
@@ -188,10 +186,10 @@ class IMDNet(nn.Module):
         if not isinstance(x, torch.Tensor):
             raise TypeError(f"x must be a torch.Tensor, got {type(x).__name__}")
         if x.ndim != 3 or x.shape[1] != self.n_vertices or x.shape[2] != 3:
-            raise ValueError(f"x must be (B, {self.n_vertices}, 3) positions at r={self.r}, got {tuple(x.shape)}")
+            raise ImdnetError(f"x must be (B, {self.n_vertices}, 3) positions at r={self.r}, got {tuple(x.shape)}")
         ne = self.in_channels - 3
         if (extra is None) != (ne == 0) or (extra is not None and tuple(extra.shape) != (*x.shape[:2], ne)):
-            raise ValueError(f"extra must be (B, {self.n_vertices}, {ne}) for in_channels={self.in_channels}")
+            raise ImdnetError(f"extra must be (B, {self.n_vertices}, {ne}) for in_channels={self.in_channels}")
         centre, scale = self.normalization(x)
         xn = (x - centre) / scale
         return x + scale * self.displacement(xn, extra)
@@ -199,7 +197,7 @@ class IMDNet(nn.Module):
     def config(self) -> dict:
         """The constructor arguments (saved beside the weights)."""
         return {"r": self.r, "widths": list(self.widths), "arch": self.arch, "in_channels": self.in_channels,
-                "vertex_mode": self.vertex_mode, "features": self.features}
+                "vertex_mode": self.vertex_mode}
 
     def n_parameters(self) -> int:
         """Number of trainable parameters."""

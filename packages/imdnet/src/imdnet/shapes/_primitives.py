@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 
 def _segments(radius: float, seg_len: float) -> int:
     """Circle resolution so that facets are narrower than half the remeshing edge (a multiple of 4)."""
@@ -58,7 +60,7 @@ def _solid(kind: str, p: dict, seg_len: float):
         ring = M.revolve(m3.CrossSection.circle(r, _segments(r, seg_len)).translate([R - r, 0]), n)
         z = p["h"] / 2 - r
         return M.batch_hull([ring.translate([0, 0, -z]), ring.translate([0, 0, z])])
-    raise ValueError(f"kind must be a known solid, got {kind!r}")
+    raise ImdnetError(f"kind must be a known solid, got {kind!r}")
 
 
 def _place(solid, p: dict):

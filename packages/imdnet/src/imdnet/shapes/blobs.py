@@ -6,6 +6,8 @@ import itertools
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["blob_shape"]
 
 
@@ -50,13 +52,13 @@ def blob_shape(seed: int, *, level: int | None = None, degree: int = 4, amplitud
     import icosphere
 
     if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+        raise ImdnetError(f"seed must be a non-negative integer, got {seed}")
     if level is not None and (int(level) != level or not 1 <= level <= 7):
-        raise ValueError(f"level must be an integer in 1..7, got {level}")
+        raise ImdnetError(f"level must be an integer in 1..7, got {level}")
     if int(degree) != degree or not 1 <= degree <= 8:
-        raise ValueError(f"degree must be an integer in 1..8, got {degree}")
+        raise ImdnetError(f"degree must be an integer in 1..8, got {degree}")
     if not (np.isfinite(amplitude) and 0.0 <= amplitude <= 1.0):
-        raise ValueError(f"amplitude must be in [0, 1], got {amplitude}")
+        raise ImdnetError(f"amplitude must be in [0, 1], got {amplitude}")
     rng = np.random.default_rng([int(seed), 7])
     r = int(rng.choice([4, 5])) if level is None else int(level)
     U, F = icosphere.icosphere(r)

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 from ._primitives import _edge_for
 from .quality import triangle_angles
 from .remesh import _check_VF, isotropic_remesh
@@ -60,7 +62,7 @@ def cad_split(names, seed: int = CAD_SPLIT_SEED, n_val: int = CAD_N_VAL) -> tupl
 
     Raises
     ------
-    ValueError
+    ImdnetError
         If ``n_val`` would leave no training part or is negative.
 
     Examples
@@ -75,8 +77,8 @@ def cad_split(names, seed: int = CAD_SPLIT_SEED, n_val: int = CAD_N_VAL) -> tupl
         raise TypeError(f"names must be an iterable of names, got the single string {names!r}")
     names = sorted(set(names))
     if isinstance(n_val, bool) or int(n_val) != n_val or not 0 <= n_val <= len(names) - 1:
-        raise ValueError(f"n_val must be an integer in 0..{len(names) - 1} (leaving at least one of the "
-                         f"{len(names)} parts for training), got {n_val!r}")
+        raise ImdnetError(f"n_val must be an integer in 0..{len(names) - 1} (leaving at least one of the "
+                          f"{len(names)} parts for training), got {n_val!r}")
     perm = np.random.default_rng(seed).permutation(len(names))
     val = sorted(names[i] for i in perm[: int(n_val)])
     chosen = set(val)
@@ -86,7 +88,7 @@ def cad_split(names, seed: int = CAD_SPLIT_SEED, n_val: int = CAD_N_VAL) -> tupl
 def _check_n_vertices(n_vertices) -> int:
     lo, hi = CAD_VERTEX_RANGE
     if isinstance(n_vertices, bool) or not isinstance(n_vertices, (int, np.integer)) or not lo <= n_vertices <= hi:
-        raise ValueError(f"n_vertices must be an integer in {lo}..{hi}, got {n_vertices!r}")
+        raise ImdnetError(f"n_vertices must be an integer in {lo}..{hi}, got {n_vertices!r}")
     return int(n_vertices)
 
 
@@ -116,7 +118,7 @@ def remesh_part(V, F, n_vertices: int = 15000):
 
     Raises
     ------
-    ValueError
+    ImdnetError
         If ``n_vertices`` is out of range, the arrays are malformed (``TypeError`` for a non-integer ``F``) or the
         mesh is not closed and edge-manifold.
     MeshTopologyError
@@ -149,10 +151,7 @@ def remesh_part(V, F, n_vertices: int = 15000):
 
 def _one_line(e: BaseException, src: Path) -> str:
     """One line naming the problem, without the source folder (``split.json`` names the part already)."""
-    text = " ".join(str(e).split()).replace(str(src), src.name)
-    if isinstance(e, ValueError) and text:  # MeshIOError, MeshTopologyError and the remesher's input checks
-        return text
-    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+    return " ".join(str(e).split()).replace(str(src), src.name) or type(e).__name__
 
 
 def _sources(src: Path) -> list[dict]:
@@ -160,7 +159,7 @@ def _sources(src: Path) -> list[dict]:
     from sphparam.io import MESH_SUFFIXES
 
     if not src.is_dir():
-        raise ValueError(f"{src}: no such folder" if not src.exists() else f"{src}: is not a folder")
+        raise ImdnetError(f"{src}: no such folder" if not src.exists() else f"{src}: is not a folder")
     manifest = src / "manifest.json"
     if manifest.is_file():
         try:
@@ -169,21 +168,21 @@ def _sources(src: Path) -> list[dict]:
                                                       for x in items):
                 raise TypeError("items must be a list of objects with a name")
         except (ValueError, KeyError, TypeError) as e:
-            raise ValueError(f"{manifest}: not a parts manifest (an \"items\" list of objects with a \"name\"): "
-                             f"{type(e).__name__}: {e}") from None
+            raise ImdnetError(f"{manifest}: not a parts manifest (an \"items\" list of objects with a \"name\"): "
+                              f"{type(e).__name__}: {e}") from None
     else:
         items = [{"name": p.name} for p in sorted(src.iterdir()) if p.suffix.lower() in MESH_SUFFIXES and p.is_file()]
     if not items:
-        raise ValueError(f"{src}: no parts (no manifest.json items and no .ply, .obj, .stl or .off files)")
+        raise ImdnetError(f"{src}: no parts (no manifest.json items and no .ply, .obj, .stl or .off files)")
     names, stems = set(), set()
     for item in items:
         name = item["name"]
         if Path(name).name != name or name in ("", ".", ".."):
-            raise ValueError(f"{manifest}: part name {name!r} must be a plain file name in {src}")
+            raise ImdnetError(f"{manifest}: part name {name!r} must be a plain file name in {src}")
         if Path(name).suffix.lower() not in MESH_SUFFIXES:
-            raise ValueError(f"{manifest}: part {name!r} is not a mesh file (.ply, .obj, .stl or .off)")
+            raise ImdnetError(f"{manifest}: part {name!r} is not a mesh file (.ply, .obj, .stl or .off)")
         if name in names or Path(name).stem in stems:
-            raise ValueError(f"{src}: two parts named {Path(name).stem!r}: their outputs would collide")
+            raise ImdnetError(f"{src}: two parts named {Path(name).stem!r}: their outputs would collide")
         names.add(name)
         stems.add(Path(name).stem)
     return sorted(items, key=lambda x: x["name"])
@@ -204,6 +203,7 @@ def _existing(path: Path):
 
 def _prepare_part(job) -> dict:
     """Remesh one part at every density not yet in ``out``; the part's row of ``split.json`` (no provenance)."""
+    from sphparam.errors import SphparamError
     from sphparam.io import load_mesh, save_mesh
 
     src, out, densities = job
@@ -221,7 +221,7 @@ def _prepare_part(job) -> dict:
                 save_mesh(target, W, G)  # binary PLY, temporary file then rename
                 done = len(W), float(triangle_angles(W, G).min())
                 row["status"] = "remeshed"
-            except Exception as e:  # noqa: BLE001 - a failed part is recorded with its reason and the run goes on
+            except (ImdnetError, SphparamError) as e:  # a failed part is recorded, the run goes on (a bug ends it)
                 failed.append((n, _one_line(e, src.parent)))
         row["files"].append(target.name if done else None)
         row["vertices_out"].append(done[0] if done else None)
@@ -273,7 +273,7 @@ def prepare_cad(src_dir, out_dir, n_vertices=(15000,), workers: int = 1, progres
 
     Raises
     ------
-    ValueError
+    ImdnetError
         If an argument is out of range (checked before anything is written), ``src_dir`` holds no parts or its
         manifest is malformed.
 
@@ -291,16 +291,16 @@ def prepare_cad(src_dir, out_dir, n_vertices=(15000,), workers: int = 1, progres
     from sphparam.io import atomic_write_bytes
 
     if isinstance(n_vertices, (str, bytes)):
-        raise ValueError(f"n_vertices must be an integer or a sequence of integers, got {n_vertices!r}")
+        raise ImdnetError(f"n_vertices must be an integer or a sequence of integers, got {n_vertices!r}")
     densities = list(n_vertices) if np.iterable(n_vertices) else [n_vertices]
     densities = [_check_n_vertices(n) for n in densities]
     if not densities or len(set(densities)) != len(densities):
-        raise ValueError(f"n_vertices must be one or more distinct vertex counts, got {n_vertices!r}")
+        raise ImdnetError(f"n_vertices must be one or more distinct vertex counts, got {n_vertices!r}")
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        raise ImdnetError(f"workers must be an integer >= 1, got {workers!r}")
     src, out = Path(src_dir), Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a folder")
+        raise ImdnetError(f"{out}: exists and is not a folder")
     items = _sources(src)
     train, val = cad_split([x["name"] for x in items], seed=seed, n_val=n_val)
     out.mkdir(parents=True, exist_ok=True)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 from ._primitives import _edge_for, _manifold3d, _normalize, _segments, _solid, _to_arrays
 from .remesh import isotropic_remesh
 
@@ -55,7 +57,7 @@ def fandisk_like(n_vertices: int = 8000):
     m3 = _manifold3d()
 
     if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
-        raise ValueError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+        raise ImdnetError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
     M = m3.Manifold
     L = 1.2 / np.sqrt(n_vertices)  # segment length guess for facet resolution (units before normalisation)
     # profile in (x, z), extruded along y; slanted roof from (0.2, 0.9) down to (1.0, 0.2): normal (0.7, 0, 0.8),
@@ -92,7 +94,7 @@ def example_part(n_vertices: int = 6000):
     m3 = _manifold3d()
 
     if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
-        raise ValueError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+        raise ImdnetError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
     M = m3.Manifold
     L = 2.0 / np.sqrt(n_vertices)
     plate = _solid("rbox", {"size": [2.0, 1.2, 0.35], "r": 0.08}, L)

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 from ._primitives import _build_ops, _edge_for, _normalize, _to_arrays
 from .quality import triangle_angles
 from .remesh import isotropic_remesh
@@ -117,12 +119,12 @@ def _finish(part, target_edge, n_vertices, iterations=5):
 
 def _check_density(target_edge, n_vertices):
     if target_edge is not None and n_vertices is not None:
-        raise ValueError("give at most one of target_edge and n_vertices")
+        raise ImdnetError("give at most one of target_edge and n_vertices")
     if target_edge is not None and not (np.isfinite(target_edge) and 0.003 <= target_edge <= 0.2):
-        raise ValueError(f"target_edge must be in [0.003, 0.2] (bbox diagonal is 1), got {target_edge}")
+        raise ImdnetError(f"target_edge must be in [0.003, 0.2] (bbox diagonal is 1), got {target_edge}")
     lo, hi = N_VERTICES_RANGE
     if n_vertices is not None and (int(n_vertices) != n_vertices or not lo <= n_vertices <= hi):
-        raise ValueError(f"n_vertices must be an integer in [{lo}, {hi}], got {n_vertices}")
+        raise ImdnetError(f"n_vertices must be an integer in [{lo}, {hi}], got {n_vertices}")
 
 
 def cad_shape(seed: int, *, target_edge: float | None = None, n_vertices: int | None = None,
@@ -151,10 +153,8 @@ def cad_shape(seed: int, *, target_edge: float | None = None, n_vertices: int | 
 
     Raises
     ------
-    ValueError
-        On a bad argument.
-    RuntimeError
-        If no valid part was found in ``max_tries`` sub-seeds.
+    ImdnetError
+        On a bad argument, or if no valid part was found in ``max_tries`` sub-seeds (try another seed).
 
     Examples
     --------
@@ -174,9 +174,9 @@ def _search(seed, target_edge, n_vertices, max_tries, vertex_range, draw, build,
     remeshing edge length for :func:`_finish`.
     """
     if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+        raise ImdnetError(f"seed must be a non-negative integer, got {seed}")
     if int(max_tries) != max_tries or max_tries < 1:
-        raise ValueError(f"max_tries must be an integer >= 1, got {max_tries}")
+        raise ImdnetError(f"max_tries must be an integer >= 1, got {max_tries}")
     _check_density(target_edge, n_vertices)
     for sub in range(int(max_tries)):
         rng = np.random.default_rng([int(seed), sub, *salt])
@@ -194,7 +194,7 @@ def _search(seed, target_edge, n_vertices, max_tries, vertex_range, draw, build,
         out = _finish(build(spec, L * diag), L, None)
         if out is not None:
             return out
-    raise RuntimeError(f"no valid genus-0 {what} for seed {seed} in {max_tries} tries")
+    raise ImdnetError(f"no valid genus-0 {what} for seed {seed} in {max_tries} tries: try another seed")
 
 
 def _bbox(part):

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["synth_dataset", "shape_seed", "ply_bytes", "KINDS", "DEFAULT_KINDS", "LOWPOLY_VERTEX_RANGE",
            "vertices_range"]
 
@@ -37,7 +39,7 @@ def vertices_range(kind: str) -> tuple[int, int] | None:
     from .csg import N_VERTICES_RANGE
 
     if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        raise ImdnetError(f"kind must be one of {KINDS}, got {kind!r}")
     return {"cad": N_VERTICES_RANGE, "limbed": N_VERTICES_RANGE, "lowpoly": LOWPOLY_VERTEX_RANGE}.get(kind)
 
 
@@ -45,15 +47,15 @@ def _check_vertices(n_vertices, kinds) -> int | None:
     if n_vertices is None:
         return None
     if isinstance(n_vertices, bool) or not isinstance(n_vertices, (int, np.integer)):
-        raise ValueError(f"n_vertices must be an integer, got {n_vertices!r}")
+        raise ImdnetError(f"n_vertices must be an integer, got {n_vertices!r}")
     for kind in dict.fromkeys(kinds):
         rng = vertices_range(kind)
         if rng is None:
-            raise ValueError(f"kind {kind!r} cannot take a vertex count (its connectivity is an icosphere's, "
-                             "10·4^level + 2 vertices): leave it out of the kinds or give no vertex count")
+            raise ImdnetError(f"kind {kind!r} cannot take a vertex count (its connectivity is an icosphere's, "
+                              "10·4^level + 2 vertices): leave it out of the kinds or give no vertex count")
         if not rng[0] <= n_vertices <= rng[1]:
-            raise ValueError(f"vertex count {n_vertices} is outside the range of kind {kind!r}: "
-                             f"{rng[0]}..{rng[1]}")
+            raise ImdnetError(f"vertex count {n_vertices} is outside the range of kind {kind!r}: "
+                              f"{rng[0]}..{rng[1]}")
     return int(n_vertices)
 
 
@@ -91,9 +93,9 @@ def ply_bytes(V, F) -> bytes:
     V = np.asarray(V, dtype="<f8")
     F = np.asarray(F)
     if V.ndim != 2 or V.shape[1] != 3:
-        raise ValueError(f"V must be (n, 3), got {V.shape}")
+        raise ImdnetError(f"V must be (n, 3), got {V.shape}")
     if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
-        raise ValueError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
+        raise ImdnetError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
     header = (
         "ply\nformat binary_little_endian 1.0\n"
         f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n"
@@ -115,7 +117,7 @@ def _ply_counts(path: Path) -> tuple[int, int]:
 
 def _generate(kind: str, seed: int, n_vertices: int | None = None):
     if n_vertices is not None and vertices_range(kind) is None:
-        raise ValueError(f"kind {kind!r} cannot take a vertex count")
+        raise ImdnetError(f"kind {kind!r} cannot take a vertex count")
     if kind in ("cad", "lowpoly"):
         from .csg import cad_shape
 
@@ -179,12 +181,12 @@ def synth_dataset(n: int, out_dir, seed: int = 0, kinds=DEFAULT_KINDS, *, n_vert
     from sphparam.io import atomic_write_bytes
 
     if int(n) != n or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n}")
+        raise ImdnetError(f"n must be a non-negative integer, got {n}")
     if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+        raise ImdnetError(f"seed must be a non-negative integer, got {seed}")
     kinds = tuple(kinds)
     if not kinds or any(k not in KINDS for k in kinds):
-        raise ValueError(f"kinds must be a non-empty sequence of {KINDS}, got {kinds}")
+        raise ImdnetError(f"kinds must be a non-empty sequence of {KINDS}, got {kinds}")
     n_vertices = _check_vertices(n_vertices, kinds)
     gen = _generate if generate is None else generate
     if n_vertices is not None:
@@ -200,8 +202,8 @@ def synth_dataset(n: int, out_dir, seed: int = 0, kinds=DEFAULT_KINDS, *, n_vert
             def say(v):
                 return "no vertex count" if v is None else f"vertex count {v}"
 
-            raise ValueError(f"{out} holds shapes made with {say(made_with)}, not {say(n_vertices)}: use another "
-                             "folder (or delete it)")
+            raise ImdnetError(f"{out} holds shapes made with {say(made_with)}, not {say(n_vertices)}: use another "
+                              "folder (or delete it)")
     out.mkdir(parents=True, exist_ok=True)
     paths, entries = [], []
     for i in range(int(n)):

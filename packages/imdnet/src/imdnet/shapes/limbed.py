@@ -114,10 +114,8 @@ def limbed_shape(seed: int, *, target_edge: float | None = None, n_vertices: int
 
     Raises
     ------
-    ValueError
-        On a bad argument.
-    RuntimeError
-        If no valid shape was found in ``max_tries`` sub-seeds.
+    ImdnetError
+        On a bad argument, or if no valid shape was found in ``max_tries`` sub-seeds (try another seed).
 
     Examples
     --------

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["triangle_angles"]
 
 
@@ -31,9 +33,9 @@ def triangle_angles(V, F) -> np.ndarray:
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
     if V.ndim != 2 or V.shape[1] != 3:
-        raise ValueError(f"V must be (n, 3), got {V.shape}")
+        raise ImdnetError(f"V must be (n, 3), got {V.shape}")
     if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
-        raise ValueError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
+        raise ImdnetError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
     out = np.zeros(F.shape)
     for j in range(3):
         u = V[F[:, (j + 1) % 3]] - V[F[:, j]]

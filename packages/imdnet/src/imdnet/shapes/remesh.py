@@ -31,6 +31,8 @@ import math
 
 import numpy as np
 
+from imdnet.errors import ImdnetError
+
 __all__ = ["isotropic_remesh", "feature_edges"]
 
 
@@ -38,16 +40,16 @@ def _check_VF(V, F) -> tuple[np.ndarray, np.ndarray]:
     V = np.asarray(V)
     F = np.asarray(F)
     if V.ndim != 2 or V.shape[1] != 3 or len(V) < 4:
-        raise ValueError(f"V must be (n, 3) with n >= 4, got {V.shape}")
+        raise ImdnetError(f"V must be (n, 3) with n >= 4, got {V.shape}")
     if F.ndim != 2 or F.shape[1] != 3 or len(F) < 4:
-        raise ValueError(f"F must be (m, 3) with m >= 4, got {F.shape}")
+        raise ImdnetError(f"F must be (m, 3) with m >= 4, got {F.shape}")
     if not np.issubdtype(F.dtype, np.integer):
         raise TypeError(f"F must be an integer array, got dtype {F.dtype}")
     if F.min() < 0 or F.max() >= len(V):
-        raise ValueError(f"F indices must lie in [0, {len(V) - 1}], got [{F.min()}, {F.max()}]")
+        raise ImdnetError(f"F indices must lie in [0, {len(V) - 1}], got [{F.min()}, {F.max()}]")
     V = np.ascontiguousarray(V, dtype=np.float64)
     if not np.isfinite(V).all():
-        raise ValueError("V must be finite")
+        raise ImdnetError("V must be finite")
     return V, np.ascontiguousarray(F, dtype=np.int64)
 
 
@@ -60,9 +62,9 @@ def _unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     key, face, he = key[order], face[order], he[order]
     paired = len(key) % 2 == 0 and (key[0::2] == key[1::2]).all() and (key[1:-1:2] != key[2::2]).any(axis=1).all()
     if not paired:
-        raise ValueError("F must be a closed edge-manifold mesh (every edge in exactly two faces)")
+        raise ImdnetError("F must be a closed edge-manifold mesh (every edge in exactly two faces)")
     if (he[0::2] == he[1::2]).all(axis=1).any():
-        raise ValueError("F must be consistently oriented (an edge is used twice in the same direction)")
+        raise ImdnetError("F must be consistently oriented (an edge is used twice in the same direction)")
     return key[0::2].copy(), np.stack([face[0::2], face[1::2]], axis=1)
 
 
@@ -98,7 +100,7 @@ def feature_edges(V, F, feature_angle: float = 30.0) -> np.ndarray:
     """
     V, F = _check_VF(V, F)
     if not 0.0 < feature_angle < 180.0:
-        raise ValueError(f"feature_angle must be in (0, 180) degrees, got {feature_angle}")
+        raise ImdnetError(f"feature_angle must be in (0, 180) degrees, got {feature_angle}")
     E, EF = _unique_edges(F)
     N = _face_normals(V, F)
     cos = np.einsum("ij,ij->i", N[EF[:, 0]], N[EF[:, 1]])
@@ -499,7 +501,7 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
 
     Raises
     ------
-    ValueError
+    ImdnetError
         If an argument is out of range or the mesh is not closed and edge-manifold.
 
     Examples
@@ -514,11 +516,11 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
     """
     V, F = _check_VF(V, F)
     if not (np.isfinite(target_edge) and target_edge > 0):
-        raise ValueError(f"target_edge must be a positive length, got {target_edge}")
+        raise ImdnetError(f"target_edge must be a positive length, got {target_edge}")
     if int(iterations) != iterations or iterations < 1:
-        raise ValueError(f"iterations must be an integer >= 1, got {iterations}")
+        raise ImdnetError(f"iterations must be an integer >= 1, got {iterations}")
     if not 0.0 < corner_angle < 180.0:
-        raise ValueError(f"corner_angle must be in (0, 180) degrees, got {corner_angle}")
+        raise ImdnetError(f"corner_angle must be in (0, 180) degrees, got {corner_angle}")
     L = float(target_edge)
     hi, lo = 4.0 / 3.0 * L, 4.0 / 5.0 * L
     E0 = _prune_features(V, feature_edges(V, F, feature_angle), 2.0 * L)

@@ -1,7 +1,7 @@
 """Calibrate the guided transfer's rules (`imdnet.guided.STRENGTH_TABLE`, `imdnet.guided.CREASE_ANGLE`).
 
 Only shapes that no evaluation uses: the default model's training shared meshes max_planck, homer, fish,
-bumpy_cube; procedural CAD parts `cad_shape(2001..)` (`bench/eval_guided.py` scores seeds 1001..); and, with
+bumpy_cube; procedural CAD parts `cad_shape(2001..)` (`experiments/eval_guided.py` scores seeds 1001..); and, with
 --real-cad DIR (a folder made by `imd dataset cad`), the real CAD parts of `CALIBRATION_PARTS`, all on the
 *training* side of its split. For every shape and noise level b (the noise of `imd bench`) the noisy copy goes
 through the network once (`imdnet.denoise.run`, its spherical map cached with --cache); then
@@ -24,8 +24,8 @@ procedural CAD, real CAD):
   the switch of `imdnet.guided.adaptive_filter` between the table's crease and smooth rules (the table's rows
   at b) for thresholds on the median angle of the crease result.
 
-Usage: python bench/calibrate_guided.py --records FILE [--levels 0.1,0.2,0.5] [--shapes a,b] [--cad 4]
-                                        [--cad-vertices 15000] [--real-cad DIR] [--cache DIR]
+Usage (from the repository root): python -m experiments.calibrate_guided --records FILE [--levels 0.1,0.2,0.5]
+           [--shapes a,b] [--cad 4] [--cad-vertices 15000] [--real-cad DIR] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ import os
 from pathlib import Path
 
 import numpy as np
-from _noisy import noisy_map
-from eval_guided import SHARED, normalised
 
+from experiments._shared import SHARED, noisy_map
+from experiments.eval_guided import normalised
 from imdnet.baselines import bilateral_normal_filter, guided_normal_filter
 from imdnet.benchmark import noisy_copy
 from imdnet.denoise import run

@@ -15,8 +15,8 @@ noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), 
   normals of the noisy remeshing itself): what resampling and the vertex update do without the network.
 Prints one row per (mesh, b) and the mean per b. Used for the first release's model choice (docs/experiments.md).
 
-Usage: python bench/eval_denoise.py [--model M] [-r R] [--levels 0.1,0.2,0.5] [--seed 0] [--max-vertices 60000]
-                                    [--transfer normals|displacement] [--refine K] [--cache DIR]
+Usage: python -m experiments.eval_denoise [--model M] [-r R] [--levels 0.1,0.2,0.5] [--seed 0] [--max-vertices 60000]
+                                          [--transfer normals|displacement] [--refine K] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -27,30 +27,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _noisy import noisy_map
 
-from imdnet.baselines._mesh import per_face_normals
-from imdnet.checkpoint import load_model
+from experiments._shared import SHARED, noisy_map, surface_angle
+from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.denoise import DEFAULT_MODEL, DEFAULT_REFINE, run
 from imdnet.metrics import angular_error, distance_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
-
-
-def angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per-row angle in degrees between unit (or zero) vectors; a zero row counts 90°, as in
-    `imdnet.metrics.angular_error`."""
-    return np.degrees(np.arccos(np.clip((a * b).sum(axis=1), -1.0, 1.0)))
-
-
-def surface_angle(X: np.ndarray, faces: np.ndarray, normals: np.ndarray) -> float:
-    """Mean angle (degrees) between the face normals of ``(X, faces)`` and unit ``normals`` (F, 3); a zero-area
-    face or a zero target normal counts 90°."""
-    return float(angles(per_face_normals(X, faces), normals).mean())
 
 
 def main():
@@ -86,7 +71,8 @@ def main():
         V, F, _ = validate_mesh(V, F, orient=True)
         for k, b in enumerate(float(x) for x in args.levels.split(",")):
             noisy = gaussian_normal_noise(V, F, b, seed=args.seed + k)
-            S = noisy_map(e["name"], noisy, F, b, args.seed + k, cache) if cache else None
+            S = noisy_map(e["name"], noisy, F, b, args.seed + k, cache, model_parametrization(model)) \
+                if cache else None
             t = time.perf_counter()
             res = run(noisy, F, model, r=args.r, transfer=args.transfer, refine=refine, parametrization=S)
             seconds = time.perf_counter() - t

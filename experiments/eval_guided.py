@@ -17,8 +17,8 @@ and b with the verdicts of the acceptance: mean E_θ of imd ≤ BNF and ≤ GNF;
 real) ≤ 0.8 × the better of the two; never above the noisy input on any mesh; mean E_D at most 10 % above the
 better classical filter's.
 
-Usage: python bench/eval_guided.py [--levels 0.1,0.2,0.5] [--cad 10] [--cad-vertices 15000] [--shapes a,b]
-                                   [--real-cad DIR] [--cache DIR]
+Usage (from the repository root): python -m experiments.eval_guided [--levels 0.1,0.2,0.5] [--cad 10]
+           [--cad-vertices 15000] [--shapes a,b] [--real-cad DIR] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -29,22 +29,22 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _noisy import noisy_map
 
+from experiments._shared import SHARED, noisy_map
 from imdnet.baselines import bilateral_normal_filter, guided_normal_filter
 from imdnet.benchmark import noisy_copy
-from imdnet.checkpoint import load_model
+from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error, distance_error
 from imdnet.shapes import cad_shape
 from sphparam import hausdorff, validate_mesh
 from sphparam.io import load_mesh, save_mesh
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 METHODS = ("noisy", "imd", "normals", "bnf", "gnf")
 
 
 def normalised(V: np.ndarray) -> np.ndarray:
+    """``V`` with its bounding box centred at 0 and a bounding-box diagonal of 1."""
     lo, hi = V.min(axis=0), V.max(axis=0)
     return (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
 
@@ -96,6 +96,7 @@ def main():
     ap.add_argument("--cache", default="", help="folder for the CAD parts and the noisy copies' spherical maps")
     args = ap.parse_args()
     model, info = load_model(args.model)
+    method = model_parametrization(info)  # the map `imd denoise` would make for this model
     cache = Path(args.cache) if args.cache else None
     levels = [float(x) for x in args.levels.split(",")]
     print("| group | mesh | vertices | b | b estimated | " + " | ".join(f"E_θ {m}" for m in METHODS) + " | "
@@ -108,7 +109,7 @@ def main():
         V = normalised(V)
         for b in levels:
             noisy = noisy_copy(V, F, b, 0, name)
-            S = noisy_map(name, noisy, F, b, 0, cache)
+            S = noisy_map(name, noisy, F, b, 0, cache, method)
             t = time.perf_counter()
             res = run(noisy, F, model, parametrization=S)
             seconds = time.perf_counter() - t

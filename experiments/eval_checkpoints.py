@@ -15,8 +15,8 @@ groups and levels of each measure's ratio to the first model's (below 1: better 
 
 Every model runs at icosphere level -r (default 6, the level `imd denoise` runs the default model at).
 
-Usage: python bench/eval_checkpoints.py MODEL [MODEL ...] [--real-cad DIR] [--levels 0.1,0.2,0.5] [--cache DIR]
-                                        [--shapes a,b] [--max-parts N] [-r 6] [--results DIR]
+Usage (from the repository root): python -m experiments.eval_checkpoints MODEL [MODEL ...] [--real-cad DIR]
+           [--levels 0.1,0.2,0.5] [--cache DIR] [--shapes a,b] [--max-parts N] [-r 6] [--results DIR]
 """
 
 from __future__ import annotations
@@ -27,12 +27,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _noisy import noisy_map
-from eval_denoise import surface_angle
-from eval_guided import normalised, shapes
 
+from experiments._shared import noisy_map, surface_angle
+from experiments.eval_guided import normalised, shapes
 from imdnet.benchmark import noisy_copy
-from imdnet.checkpoint import load_model
+from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.denoise import _at_level, run
 from imdnet.metrics import angular_error, distance_error
 from sphparam import validate_mesh
@@ -59,7 +58,12 @@ def main():
     levels = [float(x) for x in args.levels.split(",")]
     cache = Path(args.cache) if args.cache else None
     models = [_at_level(*load_model(m), args.r or None) for m in args.models]
-    # the validation shapes of eval_guided.py, without its procedural parts
+    methods = {model_parametrization(info) for _, info in models}
+    if len(methods) > 1:  # the noisy copies' maps are shared by every model
+        raise SystemExit(f"the models were trained with different spherical maps ({', '.join(sorted(methods))}): "
+                         "compare them in separate runs")
+    method = methods.pop()
+    # the validation shapes of experiments.eval_guided, without its procedural parts
     found = shapes(argparse.Namespace(shapes=args.shapes, cad=0, cache=args.cache, cad_vertices=15000,
                                       real_cad=args.real_cad), models[0][1])
     real = [x for x in found if x[0] == "real cad"]
@@ -69,7 +73,7 @@ def main():
         V = normalised(V)
         for b in levels:
             noisy = noisy_copy(V, F, b, 0, name)
-            cases.append((group, name, b, V, F, noisy, noisy_map(name, noisy, F, b, 0, cache)))
+            cases.append((group, name, b, V, F, noisy, noisy_map(name, noisy, F, b, 0, cache, method)))
     print(f"{len(cases)} cases: " + ", ".join(f"{g} {sum(c[0] == g for c in cases) // len(levels)}"
                                               for g in ("shared", "real cad")))
     rows = []

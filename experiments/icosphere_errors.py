@@ -1,6 +1,6 @@
 """Where on the icosphere does the network's error sit, and is its displacement too large?
 
-For every named held-out mesh and noise level b (the noisy copies of `bench/eval_denoise.py`: Gaussian along the
+For every named held-out mesh and noise level b (the noisy copies of `experiments/eval_denoise.py`: Gaussian along the
 normals, σ = b · mean edge length, noise seed = the level's index in --levels), the model's icosphere output and
 the noisy remeshing are compared with the clean mesh pushed through the same remesh operator (the paper's
 protocol), per class of icosphere face: the largest angle between the reference normal of the face and those of
@@ -8,8 +8,8 @@ its three edge neighbours ("crease"), in bins of --bins degrees. Flat faces sit 
 crease faces next to one of its sharp edges. With --scales, also E_θ of ``remeshed + t · (output − remeshed)``:
 the network's displacement scaled by t (t < 1 helping means the network moves the input too far).
 
-Usage: python bench/icosphere_errors.py [--model M] [--shapes knight] [--levels 0.1,0.2,0.5] [--b 0.1]
-                                        [--bins 0,1,10,30,180] [--scales 0.5,0.75] [--cache DIR] [-r R]
+Usage: python -m experiments.icosphere_errors [--model M] [--shapes knight] [--levels 0.1,0.2,0.5] [--b 0.1]
+                                              [--bins 0,1,10,30,180] [--scales 0.5,0.75] [--cache DIR] [-r R]
 """
 
 from __future__ import annotations
@@ -19,11 +19,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _noisy import noisy_map
-from eval_denoise import SHARED, angles
 
+from experiments._shared import SHARED, angles, noisy_map
 from imdnet.baselines._mesh import face_adjacency, per_face_normals
-from imdnet.checkpoint import load_model
+from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
@@ -69,7 +68,7 @@ def main():
         for b in (float(x) for x in args.b.split(",")):
             k = levels.index(b)
             noisy = gaussian_normal_noise(V, F, b, seed=k)
-            S = noisy_map(name, noisy, F, b, k, cache) if cache else None
+            S = noisy_map(name, noisy, F, b, k, cache, model_parametrization(model)) if cache else None
             res = run(noisy, F, model, r=args.r, parametrization=S)
             IF, X0, X = res.icosphere_faces, res.remeshed, res.icosphere_vertices
             gt = res.icosphere_of(V)

@@ -1,7 +1,7 @@
 """How many vertex-update iterations should `imd denoise` use to go back to the user's connectivity?
 
 Chooses `imdnet.denoise.DEFAULT_REFINE["normals"]` on meshes that are neither the model's validation meshes (which
-`bench/eval_denoise.py` reports on) nor, ideally, its training shapes (on those the network is better than on
+`experiments/eval_denoise.py` reports on) nor, ideally, its training shapes (on those the network is better than on
 new shapes, which favours following it further): give mesh files or folders (e.g. fresh procedural shapes,
 `imd dataset synth 20 -o DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise
 level b (Gaussian along normals, σ = b · mean edge length, noise seed = level index), the noisy copy is
@@ -13,8 +13,8 @@ parametrized once (cached with --cache) and denoised with `imdnet.denoise.run` f
 Prints, per b and transfer, the mean E_θ (original connectivity, vs the clean mesh) and on how many meshes it is
 below the noisy input's.
 
-Usage: python bench/tune_transfer.py [MESHES...] [--model M] [--iterations 1,2,3,5,10]
-                                     [--levels 0.1,0.2,0.5] [--max-vertices 20000] [--cache DIR] [--shapes a,b]
+Usage: python -m experiments.tune_transfer [MESHES...] [--model M] [--iterations 1,2,3,5,10]
+                                           [--levels 0.1,0.2,0.5] [--max-vertices 20000] [--cache DIR] [--shapes a,b]
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _noisy import noisy_map
 
-from imdnet.checkpoint import load_model
+from experiments._shared import SHARED, noisy_map
+from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.data.build import find_meshes
 from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error
@@ -34,8 +34,6 @@ from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 
 
 def main():
@@ -82,7 +80,7 @@ def main():
     for name, V, F in meshes:
         for k, b in enumerate(levels):
             noisy = gaussian_normal_noise(V, F, b, seed=k)
-            S = noisy_map(name, noisy, F, b, k, cache)
+            S = noisy_map(name, noisy, F, b, k, cache, model_parametrization(model))
             errs = [angular_error(run(noisy, F, net, r=r, transfer=tr, refine=it, parametrization=S).vertices, V, F)
                     for _, net, tr, it in methods]
             rows.append((b, angular_error(noisy, V, F), errs))
