@@ -403,9 +403,11 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     vertex_ring = face_adjacency(F, n, "vertex")
     ring = (vertex_ring + sparse.identity(len(F), format="csr")).tocsr()
     ring.sort_indices()
-    rows, cols = np.repeat(np.arange(len(F)), np.diff(ring.indptr)), ring.indices.astype(np.int64)
+    cols = ring.indices.astype(np.int64)
     edge = face_adjacency(F, n, "edge")
-    guidance = np.exp(-0.5 * np.sum((G[rows] - G[cols]) ** 2, axis=1) / sigma_g**2)  # (nnz,)
+    guidance = np.ones(len(cols))  # (nnz,)
+    if sigma_g != np.inf:
+        guidance = _gaussian_weights(ring.indptr, cols, guidance, G, 1.0 / sigma_g**2)
     if noise is not None:
         from imdnet.noise import vertex_normals
 
@@ -422,7 +424,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
             return None
         areas = 0.5 * doublearea(Y, F)
-        return areas, areas[cols] * np.exp(-0.5 * np.sum((C[rows] - C[cols]) ** 2, axis=1) / sigma_c**2) * guidance
+        return areas, _gaussian_weights(ring.indptr, cols, areas[cols] * guidance, C, 1.0 / sigma_c**2)
 
     patches = None if sigma_p == np.inf else _patches(vertex_ring, edge)
     Y, done = X, 0
@@ -436,7 +438,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
         for t in range(normal_iters):
             width = sigma_n if sigma_n == np.inf else max(floor, sigma_n * decay**t)
             if patches is not None and t % PATCH_EVERY == 0:
-                weights = _patch_weights(ring.indptr, cols, fixed, _guidance_normals(N, areas, patches),
+                weights = _gaussian_weights(ring.indptr, cols, fixed, _guidance_normals(N, areas, patches),
                                          1.0 / sigma_p**2)
             N = _normal_step(ring.indptr, cols, weights, N, 0.0 if width == np.inf else 1.0 / width**2)
             done += 1
@@ -460,14 +462,15 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
 
 
 @nb.njit(cache=True)
-def _patch_weights(indptr, cols, fixed, P, inv_p2):
-    """``fixed_ij · exp(-|p_i - p_j|² / 2 σ_p²)`` over the CSR pattern ``(indptr, cols)``, ``inv_p2 = 1 / σ_p²``."""
-    out = np.zeros_like(fixed)
+def _gaussian_weights(indptr, cols, base, X, inv2):
+    """``base_ij · exp(-|x_i - x_j|² · inv2 / 2)`` over the CSR pattern ``(indptr, cols)`` (``inv2 = 1 / σ²``): the
+    spatial, guidance and patch terms of :func:`guided_filter`."""
+    out = np.zeros_like(base)
     for i in range(len(indptr) - 1):
         for p in range(indptr[i], indptr[i + 1]):
             j = cols[p]
-            d0, d1, d2 = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1], P[i, 2] - P[j, 2]
-            out[p] = fixed[p] * math.exp(-0.5 * (d0 * d0 + d1 * d1 + d2 * d2) * inv_p2)
+            d0, d1, d2 = X[i, 0] - X[j, 0], X[i, 1] - X[j, 1], X[i, 2] - X[j, 2]
+            out[p] = base[p] * math.exp(-0.5 * (d0 * d0 + d1 * d1 + d2 * d2) * inv2)
     return out
 
 

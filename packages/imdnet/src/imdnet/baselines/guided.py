@@ -109,7 +109,7 @@ def _guidance_kernel(indptr, indices, eptr, eidx, N, areas, eps):
     mean = np.zeros((m, 3))
     for k in range(m):
         s, e = indptr[k], indptr[k + 1]
-        D = 0.0
+        D2 = 0.0  # the largest squared normal difference (sqrt is monotone: one sqrt per patch)
         phi_max = 0.0
         phi_sum = 0.0
         for p in range(s, e):
@@ -117,7 +117,7 @@ def _guidance_kernel(indptr, indices, eptr, eidx, N, areas, eps):
             for q in range(p + 1, e):
                 b = indices[q]
                 d0, d1, d2 = N[a, 0] - N[b, 0], N[a, 1] - N[b, 1], N[a, 2] - N[b, 2]
-                D = max(D, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+                D2 = max(D2, d0 * d0 + d1 * d1 + d2 * d2)
             for q in range(eptr[a], eptr[a + 1]):  # inner edges (a, b), a < b, both in the patch
                 b = eidx[q]
                 if b <= a:
@@ -134,7 +134,7 @@ def _guidance_kernel(indptr, indices, eptr, eidx, N, areas, eps):
                     d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
                     phi_sum += d
                     phi_max = max(phi_max, d)
-        H[k] = D * phi_max / (phi_sum + eps)
+        H[k] = math.sqrt(D2) * phi_max / (phi_sum + eps)
         s0 = s1 = s2 = 0.0
         for p in range(s, e):
             j = indices[p]
