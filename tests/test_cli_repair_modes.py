@@ -10,21 +10,9 @@ from typer.testing import CliRunner
 from imd_cli.app import app
 from sphparam import check_mesh
 from sphparam.io import load_mesh, save_mesh
-from sphparam.testing import icosphere
+from sphparam.testing import faces_apart, icosphere
 
 runner = CliRunner()
-
-
-def _apart(F, k):
-    """``k`` faces of ``F`` no two of which share a vertex."""
-    taken, used = [], set()
-    for f, tri in enumerate(F.tolist()):
-        if not used & set(tri):
-            taken.append(f)
-            used |= set(tri)
-            if len(taken) == k:
-                return taken
-    raise AssertionError("not enough faces apart")
 
 
 @pytest.fixture
@@ -33,7 +21,7 @@ def holey(tmp_path):
     V, F = icosphere(3)
     V = V * [1.3, 0.9, 0.7] + np.pi
     path = tmp_path / "holey.ply"
-    save_mesh(path, V, np.delete(F, _apart(F, 3), axis=0))
+    save_mesh(path, V, np.delete(F, faces_apart(F, 3), axis=0))
     return path, V
 
 

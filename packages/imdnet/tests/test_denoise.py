@@ -246,12 +246,9 @@ def test_api_input_checks(tiny_model_file, call, error, match):
         from_pretrained(3)
 
 
-def test_the_spherical_map_is_the_one_the_model_was_trained_with(tiny_model_file, tmp_path, monkeypatch):
-    """`run` parametrizes with the map in the model file's metadata (`imdnet.training.train` records it), and with
-    the Dirichlet map for a model that records none (the shipped default, the tiny model here)."""
-    from imdnet.checkpoint import load_model, save_model
-    from imdnet.denoise import from_pretrained
-
+@pytest.fixture
+def maps_used(monkeypatch):
+    """The ``method`` of every ``sphparam.parametrize`` call made during the test, in order."""
     seen = []
     real = sphparam.parametrize
 
@@ -260,15 +257,24 @@ def test_the_spherical_map_is_the_one_the_model_was_trained_with(tiny_model_file
         return real(*args, method=method, **kwargs)
 
     monkeypatch.setattr(sphparam, "parametrize", spy)
+    return seen
+
+
+def test_the_spherical_map_is_the_one_the_model_was_trained_with(tiny_model_file, tmp_path, maps_used):
+    """`run` parametrizes with the map in the model file's metadata (`imdnet.training.train` records it), and with
+    the Dirichlet map for a model that records none (the shipped default, the tiny model here)."""
+    from imdnet.checkpoint import load_model, save_model
+    from imdnet.denoise import from_pretrained
+
     other = tmp_path / "authalic.safetensors"
     save_model(other, IMDNet(r=2, widths=(2, 2)), {"parametrization": "authalic"})
     V, F = blob(0)
     for model in (tiny_model_file, other, from_pretrained(other), load_model(other)[0]):
         run(V, F, model, transfer="normals", refine=0)
-    assert seen == ["dirichlet", "authalic", "authalic", "authalic"]
+    assert maps_used == ["dirichlet", "authalic", "authalic", "authalic"]
 
 
-def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, monkeypatch):
+def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, maps_used):
     """`run(V, F, model, r=...)` with a loaded model re-instantiates its weights at that level; the copy keeps the
     model's `.info` (so its recorded spherical map is still used) and `.source`, and names the level trained at."""
     from imdnet.checkpoint import save_model
@@ -285,14 +291,6 @@ def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, monkey
     assert _model(loaded, "cpu", 2) is loaded
     assert _model(IMDNet(r=2, widths=(2, 2)), "cpu", 3).info == {"r_trained": 2}  # no metadata: none invented
 
-    seen = []
-    real = sphparam.parametrize
-
-    def spy(*args, method="isometric", **kwargs):
-        seen.append(method)
-        return real(*args, method=method, **kwargs)
-
-    monkeypatch.setattr(sphparam, "parametrize", spy)
     V, F = blob(0)
     res = run(V, F, loaded, r=3, transfer="normals", refine=0)
-    assert seen == ["authalic"] and res.icosphere_vertices.shape == (642, 3)
+    assert maps_used == ["authalic"] and res.icosphere_vertices.shape == (642, 3)

@@ -5,19 +5,7 @@ import pytest
 
 from sphparam import MeshTopologyError, check_mesh, repair
 from sphparam.holes import MAX_FILL_AREA, _boundary_loops, fill_holes
-from sphparam.testing import icosphere, torus
-
-
-def _apart(F, k):
-    """``k`` faces of ``F`` no two of which share a vertex (so each one removed is its own 3-edge hole)."""
-    taken, used = [], set()
-    for f, tri in enumerate(F.tolist()):
-        if not used & set(tri):
-            taken.append(f)
-            used |= set(tri)
-            if len(taken) == k:
-                return np.array(taken)
-    raise AssertionError("not enough faces apart")
+from sphparam.testing import faces_apart, icosphere, torus
 
 
 def _cap(V, F, degrees, axis=(0.0, 0.0, 1.0)):
@@ -35,7 +23,7 @@ def _euler(V, F):
 
 def test_three_faces_removed_is_three_holes_filled_keeping_every_vertex_bit_exact():
     V, F = icosphere(3)
-    gone = _apart(F, 3)
+    gone = faces_apart(F, 3)
     Fo = np.delete(F, gone, axis=0)
     res = repair(V, Fo)
     check_mesh(res.V, res.F)
@@ -84,7 +72,7 @@ def test_the_patch_is_the_same_for_the_mesh_rotated_and_scaled():
 
 def test_an_inward_open_mesh_is_filled_and_flipped():
     V, F = icosphere(2)
-    Fo = np.delete(F, _apart(F, 2), axis=0)[:, ::-1]
+    Fo = np.delete(F, faces_apart(F, 2), axis=0)[:, ::-1]
     W, G, report = fill_holes(V, Fo)
     check_mesh(W, G)
     assert report["flipped"] and np.array_equal(W, V)
@@ -92,7 +80,7 @@ def test_an_inward_open_mesh_is_filled_and_flipped():
 
 def test_coincident_vertices_are_merged_into_the_first():
     V, F = icosphere(2)
-    Fo = np.delete(F, _apart(F, 1), axis=0)
+    Fo = np.delete(F, faces_apart(F, 1), axis=0)
     V2 = np.concatenate([V, V[:5]])  # five copies at the end, used by some faces instead of the originals
     F2 = Fo.copy()
     F2[:10][F2[:10] < 5] += len(V)

@@ -17,6 +17,7 @@ __all__ = [
     "add_normal_noise",
     "assert_bijective",
     "capsule",
+    "faces_apart",
     "icosphere",
     "sharp_cube",
     "sliver_sphere",
@@ -167,6 +168,27 @@ def add_normal_noise(V, F, scale: float = 0.5, seed: int = 0):
     if face_areas(out, F).min() <= 0:  # pragma: no cover - vanishingly unlikely
         raise SphparamError("noise produced a zero-area face; use another seed")
     return out
+
+
+def faces_apart(F, k: int) -> np.ndarray:
+    """Indices of ``k`` faces of ``F`` no two of which share a vertex (each one removed is its own 3-edge hole),
+    the first such faces in order.
+
+    Examples
+    --------
+    >>> V, F = icosphere(1)
+    >>> gone = faces_apart(F, 3)
+    >>> len(set(F[gone].ravel().tolist()))  # 3 faces, 9 distinct vertices
+    9
+    """
+    taken, used = [], set()
+    for f, tri in enumerate(np.asarray(F).tolist()):
+        if not used & set(tri):
+            taken.append(f)
+            used |= set(tri)
+            if len(taken) == k:
+                return np.array(taken, dtype=np.int64)
+    raise SphparamError(f"the mesh has fewer than {k} faces that share no vertex")
 
 
 def assert_bijective(S, F, n: int, tol: float = 1e-8) -> None:
