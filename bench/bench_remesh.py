@@ -25,6 +25,7 @@ import numpy as np
 import sphparam
 from sphparam.hausdorff import hausdorff
 from sphparam.io import load_mesh
+from sphparam.mesh import doublearea
 from sphparam.remesh import Remesher
 from sphparam.transfer import transfer_back
 
@@ -86,7 +87,7 @@ def oracle(limit, samples):
         for method in ("isometric", "authalic"):
             rm = rm6(V, F, sphparam.parametrize(V, F, method=method))
             h.append(hausdorff(V, F, rm.vertices, rm.faces, n_samples=samples)["hausdorff"])
-        area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()
+        area = 0.5 * doublearea(V, F).sum()
         edge = np.sqrt(area / (2 * 40962) * 4 / np.sqrt(3))  # equilateral faces, two per vertex
         W, G = isotropic_remesh(V, F, edge, iterations=5)
         h.append(hausdorff(V, F, W, G, n_samples=samples)["hausdorff"])

@@ -50,9 +50,9 @@ def main() -> None:
         keep = set(args.names.split(","))
         items = [m for m in items if m["name"] in keep]
     # compile the numba kernels outside the timings
-    from sphparam.testing import icosphere
+    from sphparam.testing import igl_icosphere
 
-    sphparam.parametrize(*icosphere(2))
+    sphparam.parametrize(*igl_icosphere(2))
     methods = ("isometric", "dirichlet", "conformal", "authalic")
     cols = "".join(f" {m[:3]} t (s) | {m[:3]} flips | {m[:3]} E | {m[:3]} logA 5–95% |" for m in methods)
     print("| mesh | #V | iso CPU (s) |" + cols + " iso E < con E |")

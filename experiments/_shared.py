@@ -46,6 +46,6 @@ def angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def surface_angle(X: np.ndarray, faces: np.ndarray, normals: np.ndarray) -> float:
     """Mean angle (degrees) between the face normals of ``(X, faces)`` and unit ``normals`` (F, 3); a zero-area
     face or a zero target normal counts 90°."""
-    from imdnet.baselines._mesh import per_face_normals
+    from sphparam.mesh import per_face_normals
 
     return float(angles(per_face_normals(X, faces), normals).mean())

@@ -54,10 +54,10 @@ from imdnet.guided import (
     strength,
 )
 from imdnet.metrics import angular_error
-from imdnet.noise import _mean_edge_length, vertex_normals
 from imdnet.shapes import cad_shape
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
+from sphparam.mesh import mean_edge_length, per_vertex_normals
 
 SIGMA_N = (0.15, 0.2, 0.25, 0.35)
 SIGMA_G = (0.15, 0.3, np.inf)
@@ -86,8 +86,8 @@ TARGET = {"shared": 1.0, "cad": 0.8, "real cad": 0.8}
 
 def records(noisy, F, V, G, b):
     """{key: (E_θ, residual, median angle)} for every rule of the families (see the module docstring)."""
-    Nv = vertex_normals(noisy, F)
-    sigma = b * _mean_edge_length(noisy, F)
+    Nv = per_vertex_normals(noisy, F)
+    sigma = b * mean_edge_length(noisy, F)
 
     def score(Y):
         residual = float(np.sqrt(np.mean(np.einsum("ij,ij->i", Y - noisy, Nv) ** 2)) / sigma)
@@ -206,7 +206,7 @@ def main():
         for b in todo:
             noisy = noisy_copy(V, F, b, 0, name)
             res = run(noisy, F, parametrization=noisy_map(name, noisy, F, b, 0, cache), refine=0)
-            G = face_guidance(res.parametrization, F, res.r, vertex_normals(res.icosphere_vertices,
+            G = face_guidance(res.parametrization, F, res.r, per_vertex_normals(res.icosphere_vertices,
                                                                             res.icosphere_faces))
             cell = records(noisy, F, V, G, estimate_noise(noisy, F))
             cell["bnf"] = float(angular_error(bilateral_normal_filter(noisy, F), V, F))

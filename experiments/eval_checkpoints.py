@@ -31,8 +31,8 @@ import numpy as np
 from experiments._shared import noisy_map, surface_angle
 from experiments.eval_guided import normalised, shapes
 from imdnet.benchmark import noisy_copy
-from imdnet.checkpoint import load_model, model_parametrization
-from imdnet.denoise import _at_level, run
+from imdnet.checkpoint import model_parametrization
+from imdnet.denoise import from_pretrained, run
 from imdnet.metrics import angular_error, distance_error
 from sphparam import validate_mesh
 
@@ -57,7 +57,7 @@ def main():
     args = ap.parse_args()
     levels = [float(x) for x in args.levels.split(",")]
     cache = Path(args.cache) if args.cache else None
-    models = [_at_level(*load_model(m), args.r or None) for m in args.models]
+    models = [(model, model.info) for model in (from_pretrained(m, r=args.r or None) for m in args.models)]
     methods = {model_parametrization(info) for _, info in models}
     if len(methods) > 1:  # the noisy copies' maps are shared by every model
         raise SystemExit(f"the models were trained with different spherical maps ({', '.join(sorted(methods))}): "

@@ -21,13 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from experiments._shared import SHARED, angles, noisy_map
-from imdnet.baselines._mesh import face_adjacency, per_face_normals
 from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
+from sphparam.mesh import face_adjacency, per_face_normals
 
 
 def crease(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from imd_cli.app import app
 from imdnet.checkpoint import save_model
 from imdnet.models import IMDNet
 from sphparam.io import load_mesh, save_mesh
-from sphparam.testing import icosphere, torus
+from sphparam.testing import igl_icosphere, torus
 
 runner = CliRunner()
 BAD = Path(__file__).parent / "data" / "bad"
@@ -73,7 +73,7 @@ def test_denoise_repair_end_to_end(tmp_path, torus_file, tiny_model):
 
 def test_denoise_repair_leaves_valid_input_alone(tmp_path, tiny_model):
     src = tmp_path / "ico.ply"
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     save_mesh(src, V, F)
     out = tmp_path / "den.ply"
     res = _denoise(src, out, tiny_model, "--repair")

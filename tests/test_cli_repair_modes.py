@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from imd_cli.app import app
 from sphparam import check_mesh
 from sphparam.io import load_mesh, save_mesh
-from sphparam.testing import faces_apart, icosphere
+from sphparam.testing import faces_apart, igl_icosphere
 
 runner = CliRunner()
 
@@ -18,7 +18,7 @@ runner = CliRunner()
 @pytest.fixture
 def holey(tmp_path):
     """A closed sphere with 3 faces removed (three 3-edge holes), vertices scaled to awkward float64 values."""
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     V = V * [1.3, 0.9, 0.7] + np.pi
     path = tmp_path / "holey.ply"
     save_mesh(path, V, np.delete(F, faces_apart(F, 3), axis=0))
@@ -28,7 +28,7 @@ def holey(tmp_path):
 @pytest.fixture
 def open_bowl(tmp_path):
     """A sphere with most of a hemisphere cut away: one hole far too large to fill."""
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     c = V[F].mean(axis=1)
     path = tmp_path / "bowl.obj"
     save_mesh(path, V, F[c[:, 2] < 0.2])

@@ -18,7 +18,7 @@ import importlib
 #: 2 CPU cores: measured with an empty NUMBA_CACHE_DIR, `python bench/bench_startup.py`)
 STAGES = {
     "parametrization": (("sphparam._kernels",), 25),  # every method but "conformal"
-    "vertex update": (("imdnet.baselines._mesh",), 2),  # every transfer back to the user's connectivity
+    "vertex update": (("sphparam.mesh",), 2),  # every transfer back to the user's connectivity
     "guided filter": (("imdnet.guided",), 3),  # the "guided" transfer
     "repair": (("sphparam.repair",), 5),
 }

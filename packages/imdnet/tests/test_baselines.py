@@ -17,7 +17,10 @@ from imdnet.baselines import (
     laplacian_smoothing,
     taubin_smoothing,
 )
-from imdnet.baselines._mesh import (
+from imdnet.baselines.guided import _guidance_normals, _patches, _radius_neighbourhood
+from imdnet.metrics import angular_error
+from imdnet.noise import gaussian_normal_noise
+from sphparam.mesh import (
     doublearea,
     face_adjacency,
     face_centroids,
@@ -25,9 +28,6 @@ from imdnet.baselines._mesh import (
     per_face_normals,
     vertex_update,
 )
-from imdnet.baselines.guided import _guidance_normals, _patches, _radius_neighbourhood
-from imdnet.metrics import angular_error
-from imdnet.noise import gaussian_normal_noise
 
 ALL = [bilateral_normal_filter, guided_normal_filter, taubin_smoothing, laplacian_smoothing]
 IDS = ["bnf", "gnf", "taubin", "laplacian"]

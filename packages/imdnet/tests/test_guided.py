@@ -6,14 +6,6 @@ from scipy import sparse
 
 import icosphere
 from imdnet.baselines import bilateral_normal_filter
-from imdnet.baselines._mesh import (
-    doublearea,
-    face_adjacency,
-    face_centroids,
-    mean_adjacent_distance,
-    per_face_normals,
-    vertex_update,
-)
 from imdnet.baselines.bilateral import _bnf_step
 from imdnet.guided import (
     CHECKPOINTS,
@@ -30,6 +22,14 @@ from imdnet.guided import (
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
 from imdnet.shapes import blob_shape, cad_shape
+from sphparam.mesh import (
+    doublearea,
+    face_adjacency,
+    face_centroids,
+    mean_adjacent_distance,
+    per_face_normals,
+    vertex_update,
+)
 
 from .conftest import blob
 
@@ -121,11 +121,11 @@ def test_the_stopping_rule_ends_at_the_first_checkpoint_past_the_noise(part):
     np.testing.assert_array_equal(guided_filter(noisy, F, G, **params, normal_iters=out.normal_iters).vertices,
                                   out.vertices)
     # the residual of the previous checkpoint was below the ratio (measured here without the rule)
-    from imdnet.noise import vertex_normals
+    from sphparam.mesh import per_vertex_normals
 
     E = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
     sigma = 0.2 * np.linalg.norm(noisy[E[:, 0]] - noisy[E[:, 1]], axis=1).mean()
-    r = np.sqrt(np.mean(np.einsum("ij,ij->i", earlier.vertices - noisy, vertex_normals(noisy, F)) ** 2)) / sigma
+    r = np.sqrt(np.mean(np.einsum("ij,ij->i", earlier.vertices - noisy, per_vertex_normals(noisy, F)) ** 2)) / sigma
     assert r < 0.9 <= out.residual
     assert np.isnan(earlier.residual)  # no noise given: no residual
     with pytest.raises(ValueError, match="noise and stop must be given together"):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sphparam import MeshTopologyError, MeshTypeError, check_mesh, validate_mesh
-from sphparam.testing import icosphere, tetrahedron, torus
+from sphparam.testing import igl_icosphere, tetrahedron, torus
 
 
 def _cube_tris():
@@ -29,7 +29,7 @@ def _raises(test, V, F):
 
 def test_valid_meshes_pass():
     check_mesh(*tetrahedron())
-    check_mesh(*icosphere(2))
+    check_mesh(*igl_icosphere(2))
     check_mesh(*_cube_tris())
 
 
@@ -141,7 +141,7 @@ def test_bowtie_vertex():
 
 
 def test_inconsistent_winding():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     F[5] = F[5, ::-1]
     assert _raises("winding", V, F).count == 3
 
@@ -154,7 +154,7 @@ def test_torus_genus_one():
 
 
 def test_inward_orientation_and_orient_fix():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     _raises("orientation", V, F[:, ::-1])
     V2, F2, report = validate_mesh(V, F[:, ::-1], orient=True)
     assert report["flipped"]
@@ -163,7 +163,7 @@ def test_inward_orientation_and_orient_fix():
 
 
 def test_validate_mesh_coerces_and_cleans():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     n = len(V)
     # a duplicate of vertex 7 used by face 0, and an unreferenced vertex
     V3 = np.concatenate([V, V[7:8], [[9.0, 9.0, 9.0]]]).astype(np.float32)

@@ -5,11 +5,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sphparam import align, distortion, parametrize
-from sphparam.testing import icosphere, star
+from sphparam.testing import igl_icosphere, star
 
 
 def test_distortion_of_identity_on_fine_sphere():
-    V, F = icosphere(4)
+    V, F = igl_icosphere(4)
     d = distortion(V, F, V)
     assert d["flips"] == 0
     assert d["degree_error"] < 1e-12
@@ -19,14 +19,14 @@ def test_distortion_of_identity_on_fine_sphere():
 
 
 def test_distortion_energy_is_one_for_similar_triangles_and_scale_free():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     d1 = distortion(V, F, V)
     d2 = distortion(7.0 * V + 3.0, F, V)
     assert d1["energy"] == pytest.approx(d2["energy"], rel=1e-12)
 
 
 def test_distortion_counts_flips():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     S = V.copy()
     S[0] = -S[0]
     d = distortion(V, F, S)
@@ -35,7 +35,7 @@ def test_distortion_counts_flips():
 
 
 def test_distortion_rejects_bad_shape():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     with pytest.raises(ValueError, match="S must be"):
         distortion(V, F, V[:-1])
 
@@ -81,7 +81,7 @@ def test_align_points_sphere_directions_along_the_surface(star_map):
 
 
 def test_distortion_of_a_collapsed_face_is_infinite_not_nan():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     S = V.copy()
     a, b, c = F[0]
     S[c] = S[b]  # face 0 has zero spherical area

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sphparam import _kernels as K
-from sphparam.testing import icosphere, star
+from sphparam.testing import igl_icosphere, star
 
 SD = np.array([1.0, 1.0])  # the symmetric Dirichlet weights
 
@@ -153,7 +153,7 @@ def test_vertex_steps_decrease_energy_and_never_fold(step):
 
 
 def test_energy_is_infinite_for_a_flipped_face():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     rest = np.zeros((len(F), 5))
     K.rest_all(V, F, np.ones(len(F), dtype=bool), rest, np.ones(len(V)))
     a, b, c = V[F[0]]

@@ -5,7 +5,7 @@ import pytest
 
 from sphparam import MeshTopologyError, check_mesh, repair
 from sphparam.holes import MAX_FILL_AREA, _boundary_loops, fill_holes
-from sphparam.testing import faces_apart, icosphere, torus
+from sphparam.testing import faces_apart, igl_icosphere, torus
 
 
 def _cap(V, F, degrees, axis=(0.0, 0.0, 1.0)):
@@ -22,7 +22,7 @@ def _euler(V, F):
 
 
 def test_three_faces_removed_is_three_holes_filled_keeping_every_vertex_bit_exact():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     gone = faces_apart(F, 3)
     Fo = np.delete(F, gone, axis=0)
     res = repair(V, Fo)
@@ -47,7 +47,7 @@ def test_a_non_planar_hole_gets_a_patch_that_continues_the_sphere():
     """A 25-degree cap removed (about 50 boundary edges on a loop that is not planar in the mesh's own
     coordinates): the new vertices are appended, and the faired patch bulges like the sphere (the flat lid
     over the cap would be 1 - cos 25° = 0.094 inside it)."""
-    V, F = icosphere(4)
+    V, F = igl_icosphere(4)
     Fo, _ = _cap(V, F, 25.0, axis=np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0))
     W, G, report = fill_holes(V, Fo)
     check_mesh(W, G)
@@ -61,7 +61,7 @@ def test_a_non_planar_hole_gets_a_patch_that_continues_the_sphere():
 
 
 def test_the_patch_is_the_same_for_the_mesh_rotated_and_scaled():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     Fo, _ = _cap(V, F, 20.0)
     R = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))[0]
     W, G, _ = fill_holes(V, Fo)
@@ -71,7 +71,7 @@ def test_the_patch_is_the_same_for_the_mesh_rotated_and_scaled():
 
 
 def test_an_inward_open_mesh_is_filled_and_flipped():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     Fo = np.delete(F, faces_apart(F, 2), axis=0)[:, ::-1]
     W, G, report = fill_holes(V, Fo)
     check_mesh(W, G)
@@ -79,7 +79,7 @@ def test_an_inward_open_mesh_is_filled_and_flipped():
 
 
 def test_coincident_vertices_are_merged_into_the_first():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     Fo = np.delete(F, faces_apart(F, 1), axis=0)
     V2 = np.concatenate([V, V[:5]])  # five copies at the end, used by some faces instead of the originals
     F2 = Fo.copy()
@@ -91,7 +91,7 @@ def test_coincident_vertices_are_merged_into_the_first():
 
 
 def test_a_huge_hole_is_refused_by_mode_holes_and_falls_back_to_voxels_in_auto():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     Fo, _ = _cap(V, F, 80.0)  # nearly a hemisphere missing
     with pytest.raises(MeshTopologyError, match=r"^\[holes\] hole with \d+ boundary edges is too large for "
                                                 r"mode='holes' \(its fill would be \d+(\.\d+)?% of the surface "
@@ -105,7 +105,7 @@ def test_a_huge_hole_is_refused_by_mode_holes_and_falls_back_to_voxels_in_auto()
 
 
 def test_the_limit_is_a_parameter():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     Fo, _ = _cap(V, F, 80.0)
     assert repair(V, Fo, mode="holes", max_fill_area=1.0).method == "holes"
     with pytest.raises(ValueError, match="max_fill_area"):
@@ -118,7 +118,7 @@ def test_what_hole_filling_cannot_fix(what):
         V, F = torus()
         match = r"only fills holes, and the input has another problem: \[genus\]"
     elif what == "two components":
-        Va, Fa = icosphere(2)
+        Va, Fa = igl_icosphere(2)
         V = np.concatenate([Va, Va + 3.0])
         F = np.concatenate([np.delete(Fa, [0], axis=0), Fa + len(Va)])
         match = r"another problem: \[components\] mesh has 2 connected components"
@@ -135,7 +135,7 @@ def test_what_hole_filling_cannot_fix(what):
 
 
 def test_non_manifold_boundaries_are_refused():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     # two holes touching at one vertex: two faces of one vertex's fan, not next to each other
     v = 0
     fan = np.flatnonzero((F == v).any(axis=1))
@@ -151,7 +151,7 @@ def test_non_manifold_boundaries_are_refused():
 
 
 def test_mode_and_force_are_checked():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     with pytest.raises(ValueError, match="mode must be one of auto, holes, voxel"):
         repair(V, F, mode="fill")
     with pytest.raises(ValueError, match="force"):
@@ -159,7 +159,7 @@ def test_mode_and_force_are_checked():
 
 
 def test_a_valid_mesh_is_the_clean_path_in_every_mode():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     for mode in ("auto", "holes", "voxel"):
         res = repair(V, F, mode=mode)
         assert res.method == "clean" and np.array_equal(res.V, V)

@@ -15,7 +15,7 @@ from sphparam import (
 from sphparam.testing import (
     assert_bijective,
     capsule,
-    icosphere,
+    igl_icosphere,
     sharp_cube,
     sliver_sphere,
     star,
@@ -25,7 +25,7 @@ from sphparam.testing import (
 
 CASES = {
     "tetrahedron": tetrahedron,
-    "icosphere": lambda: icosphere(3),
+    "icosphere": lambda: igl_icosphere(3),
     "capsule": capsule,
     "star5": star,
     "sharp_cube": sharp_cube,
@@ -59,7 +59,7 @@ def test_other_seed_and_high_effort_also_bijective():
 
 
 def test_icosphere_maps_to_itself_up_to_rotation():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     S = parametrize(V, F)
     U, _, Wt = np.linalg.svd(V.T @ S)  # best rotation R with S @ R.T ~ V
     R = U @ Wt
@@ -82,7 +82,7 @@ def test_isometric_beats_conformal_on_star():
 
 
 def test_conformal_icosphere_and_centring():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     S = parametrize(V, F, method="conformal")
     assert_bijective(S, F, len(V))
     assert np.linalg.norm(S.mean(axis=0)) < 1e-3
@@ -119,7 +119,7 @@ def test_bad_arguments():
 
 
 def test_check_sphere_map_rejects_folds_and_nan():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     S = V.copy()
     S[0] = -S[0]
     with pytest.raises(ParametrizationError, match="folds"):
@@ -132,7 +132,7 @@ def test_check_sphere_map_rejects_folds_and_nan():
 
 def test_check_sphere_map_rejects_double_cover():
     # every face of an octahedron positive, but the map covers the sphere twice: z -> z^2 style
-    V, F = icosphere(0)
+    V, F = igl_icosphere(0)
     S = V.copy()
     S[:] = V
     check_sphere_map(S, F)
@@ -179,7 +179,7 @@ def test_stuck_insertion_is_retried_with_high_effort(monkeypatch):
 def test_curvature_weights_sphere_capsule_and_flat():
     from sphparam.parametrize import _CURV_CAP, _stretch_weights
 
-    V, F = icosphere(3)  # constant curvature: all weights 1
+    V, F = igl_icosphere(3)  # constant curvature: all weights 1
     np.testing.assert_allclose(_stretch_weights(V, F, 1.0), 1.0, atol=1e-3)
     V, F = capsule()
     assert np.array_equal(_stretch_weights(V, F, 0.0), np.ones(len(V)))

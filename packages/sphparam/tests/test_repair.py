@@ -21,7 +21,7 @@ from sphparam.repair import (
     _solid_genus,
     _voxel_surface,
 )
-from sphparam.testing import icosphere, torus
+from sphparam.testing import igl_icosphere, torus
 
 RES = 32  # voxels along the longest side: coarse, fast, and still enough for every shape below
 
@@ -91,8 +91,8 @@ def test_open_cube_is_closed_flat():
 
 
 def test_two_spheres_keep_the_larger():
-    Va, Fa = icosphere(3)
-    Vb, Fb = icosphere(2)
+    Va, Fa = igl_icosphere(3)
+    Vb, Fb = igl_icosphere(2)
     V = np.concatenate([Va, 0.6 * Vb + [3.0, 0.0, 0.0]])
     F = np.concatenate([Fa, Fb + len(Va)])
     res = repair(V, F, resolution=48, hausdorff_samples=2000)
@@ -113,7 +113,7 @@ def test_sphere_with_a_handle():
 
 
 def test_valid_mesh_passes_through_unchanged():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     res = repair(V, F[:, ::-1], resolution=RES)  # inward: flipped, otherwise untouched
     _closed_genus0(res)
     np.testing.assert_array_equal(res.V, V)
@@ -123,7 +123,7 @@ def test_valid_mesh_passes_through_unchanged():
 
 
 def test_valid_mesh_forced_through_voxels_stays_close():
-    V, F = icosphere(3)
+    V, F = igl_icosphere(3)
     res = repair(V, F, resolution=RES, force=True, hausdorff_samples=5000)
     _closed_genus0(res)
     assert res.genus_before == 0 and res.voxel_genus == 0
@@ -152,7 +152,7 @@ def test_polygon_soup():
 
 
 def test_unwelded_closed_sphere_is_just_welded():
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     res = repair(V[F].reshape(-1, 3), np.arange(3 * len(F)).reshape(-1, 3), resolution=RES)
     _closed_genus0(res)
     assert len(res.V) == len(V) and res.hausdorff["hausdorff"] < 1e-12
@@ -180,7 +180,7 @@ def test_scale_invariant():
 
 
 def _thin_repair(scale):
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     V = V * np.asarray(scale)
     return V, F, repair(V, F, resolution=RES, force=True, hausdorff_samples=2000)
 
@@ -218,7 +218,7 @@ def test_a_result_too_far_from_the_input_is_refused(monkeypatch):
     import importlib
 
     monkeypatch.setattr(importlib.import_module("sphparam.repair"), "MIN_ACROSS", 1e-9)
-    V, F = icosphere(2)
+    V, F = igl_icosphere(2)
     with pytest.raises(MeshTopologyError, match=r"the repaired mesh is too far from the input: a point of the "
                                                 r"(input|result) is \S+ of the input's extent from the") as info:
         repair(V * [100.0, 1.0, 1.0], F, resolution=RES, force=True, hausdorff_samples=2000)
@@ -227,8 +227,8 @@ def test_a_result_too_far_from_the_input_is_refused(monkeypatch):
 
 def test_dropped_components_and_filled_cavities_are_not_the_results_to_approach():
     """The distance checked leaves out what the repair removes on purpose; the one reported keeps it."""
-    Va, Fa = icosphere(3)
-    Vb, Fb = icosphere(2)
+    Va, Fa = igl_icosphere(3)
+    Vb, Fb = igl_icosphere(2)
     hollow = repair(np.concatenate([Va, 0.5 * Vb]), np.concatenate([Fa, Fb[:, ::-1] + len(Va)]), resolution=RES,
                     hausdorff_samples=2000)  # a ball with a spherical cavity: filled
     far = repair(np.concatenate([Va, 0.6 * Vb + [3.0, 0.0, 0.0]]), np.concatenate([Fa, Fb + len(Va)]),
@@ -254,13 +254,13 @@ def _bad(test, V, F, cls=MeshTopologyError):
 
 
 def test_nan_vertex():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     V[3, 1] = np.nan
     assert "NaN" in _bad("finite", V, F)
 
 
 def test_index_out_of_range_and_negative():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     F1 = F.copy()
     F1[2, 1] = len(V) + 5
     assert "indices" in _bad("index", V, F1)
@@ -270,13 +270,13 @@ def test_index_out_of_range_and_negative():
 
 def test_empty_and_wrong_shapes():
     _bad("shape", np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     _bad("shape", V, F[:, :2])
     _bad("shape", V[:, :2], F)
 
 
 def test_float_faces_are_a_type_error():
-    V, F = icosphere(1)
+    V, F = igl_icosphere(1)
     _bad("dtype", V, F.astype(float), MeshTypeError)
 
 

@@ -270,8 +270,8 @@ class DenoiseResult:
             Unit normals (zero rows for zero-area faces), one per row of ``icosphere_faces``.
         """
         import icosphere
-        from imdnet.baselines._mesh import per_face_normals
-        from sphparam._raycast import RadialLocator
+        from sphparam import RadialLocator
+        from sphparam.mesh import per_face_normals
 
         C = icosphere.icosphere(self.r)[0][self.icosphere_faces].mean(axis=1)  # (T, 3) spherical centroids
         face, _ = RadialLocator(self.parametrization, self.validated_faces).locate(C)
@@ -284,9 +284,9 @@ def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations:
 
     ``p_i += 1/|F(i)| · Σ_{f ∋ i} n_f (n_f · (c_f − p_i))`` (Sun et al. 2007), ``iterations`` times, with
     ``c_f`` the current face centroids and ``n_f`` the unit target normals; only ``movable`` vertices move.
-    The same update as the baselines' (:func:`imdnet.baselines._mesh.vertex_update`).
+    The same update as the baselines' (:func:`sphparam.mesh.vertex_update`).
     """
-    from imdnet.baselines._mesh import vertex_update
+    from sphparam.mesh import vertex_update
 
     return vertex_update(np.asarray(V, dtype=np.float64), np.asarray(F), np.asarray(target, dtype=np.float64),
                          iterations, movable)
@@ -414,11 +414,11 @@ def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="c
     noise, params = None, None
     if transfer == "guided":
         from imdnet.guided import adaptive_filter, estimate_noise, face_guidance
-        from imdnet.noise import vertex_normals
+        from sphparam.mesh import per_vertex_normals
 
         noise = estimate_noise(Vn, Fc)
         b = noise if guided["strength"] == "auto" else guided["strength"]
-        G = face_guidance(S, Fc, rm.r, vertex_normals(y, rm.faces))
+        G = face_guidance(S, Fc, rm.r, per_vertex_normals(y, rm.faces))
         t_filter = time.perf_counter()
         filtered, params = adaptive_filter(Vn, Fc, G, b, max_vertex_iters=refine, **guided["overrides"])
         t_filter = time.perf_counter() - t_filter
@@ -438,12 +438,12 @@ def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="c
     else:
         out_clean = Vn + (y - rm.vertices)[rm.cell_of]
     if refine > 0 and transfer != "guided":
-        from imdnet.noise import vertex_normals
+        from sphparam.mesh import per_vertex_normals
         from sphparam.transfer import transfer_back
 
         centroids = S[Fc].mean(axis=1)
         centroids /= np.linalg.norm(centroids, axis=1, keepdims=True)
-        target = transfer_back(rm, centroids, vertex_normals(y, rm.faces))
+        target = transfer_back(rm, centroids, per_vertex_normals(y, rm.faces))
         target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
         # "displacement": vertices alone in their cell already sit exactly where the network put their sample
         movable = None if transfer == "normals" else rm.cell_count[rm.cell_of] > 1

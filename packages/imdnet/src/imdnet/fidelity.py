@@ -78,7 +78,7 @@ def fidelity(V: np.ndarray, V_out: np.ndarray, F: np.ndarray, b: float) -> dict:
     >>> bad["problem"].split(" (")[0]
     '5 of 1280 faces turned over'
     """
-    from imdnet.baselines._mesh import face_adjacency, per_face_normals
+    from sphparam.mesh import face_adjacency, face_cross, mean_edge_length, per_face_normals
 
     V = np.asarray(V, dtype=np.float64)
     V_out = np.asarray(V_out, dtype=np.float64)
@@ -90,16 +90,14 @@ def fidelity(V: np.ndarray, V_out: np.ndarray, F: np.ndarray, b: float) -> dict:
     m = len(F)
     N_in = per_face_normals(V, F)  # (m, 3)
     N_out = per_face_normals(V_out, F)
-    cross = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # (m, 3) 2 · area · unit normal
+    cross = face_cross(V, F)  # (m, 3) 2 · area · unit normal
     ring = face_adjacency(F, len(V), "vertex") @ cross  # (m, 3) area-weighted local mean direction
     against_ring = np.einsum("ij,ij->i", N_in, ring) <= 0
     turned = (np.einsum("ij,ij->i", N_in, N_out) <= 0) & (np.einsum("ij,ij->i", ring, N_out) <= 0)
     flipped, flipped_input = int(turned.sum()), int(against_ring.sum())
     allowed = flipped_input + int(FLIP_FRACTION * m)
 
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)  # (3m, 2) half-edges
-    _, once = np.unique(E[:, 0] * len(V) + E[:, 1], return_index=True)  # each edge once
-    sigma = float(b) * float(np.linalg.norm(V[E[once, 1]] - V[E[once, 0]], axis=1).mean())
+    sigma = float(b) * mean_edge_length(V, F)
     sides = np.stack([np.linalg.norm(V[F[:, (k + 1) % 3]] - V[F[:, k]], axis=1) for k in range(3)], axis=1)
     longest = sides.max(axis=1)
     area2 = np.linalg.norm(cross, axis=1)

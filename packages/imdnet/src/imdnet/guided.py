@@ -31,20 +31,19 @@ import numba as nb
 import numpy as np
 from scipy import sparse
 
-from imdnet.baselines._mesh import (
-    check_iterations,
-    check_positive,
+from imdnet.baselines._mesh import check_iterations, check_positive, validate_mesh
+from imdnet.baselines.guided import _guidance_normals, _patches
+from imdnet.errors import ImdnetError
+from sphparam.mesh import (
     doublearea,
     face_adjacency,
     face_centroids,
     mean_adjacent_distance,
     per_face_normals,
-    validate_mesh,
+    per_vertex_normals,
     vertex_adjacency,
     vertex_update,
 )
-from imdnet.baselines.guided import _guidance_normals, _patches
-from imdnet.errors import ImdnetError
 
 __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guided_filter", "refereed_filter",
            "adaptive_filter", "median_dihedral", "Filtered", "STRENGTH_TABLE", "CREASE_ANGLE", "CHECKPOINTS",
@@ -178,8 +177,6 @@ def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
     >>> bool(offset_ratio(*icosphere.icosphere(4)) < 0.01)  # a clean sphere: its curvature cancels
     True
     """
-    from imdnet.noise import vertex_normals
-
     V, F = validate_mesh(V, F)
     A = vertex_adjacency(F, len(V))
     deg = np.asarray(A.sum(axis=1)).ravel()
@@ -187,7 +184,7 @@ def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
     if not used.any():
         return 0.0
     inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=used)
-    Nv = vertex_normals(V, F)
+    Nv = per_vertex_normals(V, F)
     along = np.einsum("ij,ij->i", V - (A @ V) * inv[:, None], Nv)  # (n,) signed offset along the normal
     noise = np.abs(along - (A @ along) * inv)[used]
     i, j = sparse.triu(A).nonzero()
@@ -304,7 +301,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     the most consistent patch (vertex ring plus centre) among those of its ring. Strong noise hides creases from
     the bilateral term; the most consistent patch lies on one side of the crease and still sees it. The vertex
     update of Sun et al. 2007
-    (:func:`imdnet.baselines._mesh.vertex_update`) then moves the vertices to the filtered normals, until no
+    (:func:`sphparam.mesh.vertex_update`) then moves the vertices to the filtered normals, until no
     vertex moves more than ``vertex_tol`` × the mean edge length, at most ``max_vertex_iters`` times. With
     ``rounds > 1`` the whole filter runs again from the moved mesh (strong noise: the normals of the first
     result are far more consistent than the input's). With ``polish_iters > 0`` a last round follows: that many
@@ -409,9 +406,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     if sigma_g != np.inf:
         guidance = _gaussian_weights(ring.indptr, cols, guidance, G, 1.0 / sigma_g**2)
     if noise is not None:
-        from imdnet.noise import vertex_normals
-
-        Nv = vertex_normals(X, F)
+        Nv = per_vertex_normals(X, F)
         i, j = vertex_adjacency(F, n).nonzero()
         sigma = noise * float(np.linalg.norm(X[i] - X[j], axis=1).mean())
 

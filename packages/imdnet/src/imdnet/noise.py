@@ -17,8 +17,9 @@ import numbers
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import mean_edge_length, per_vertex_normals
 
-__all__ = ["vertex_normals", "NOISE_LEVELS", "gaussian_normal_noise", "impulsive_noise", "tangential_noise"]
+__all__ = ["NOISE_LEVELS", "gaussian_normal_noise", "impulsive_noise", "tangential_noise"]
 
 #: Noise factors ``b`` of the paper's low / medium / high levels (σ = b · mean edge length).
 NOISE_LEVELS = {"low": 0.1, "medium": 0.2, "high": 0.5}
@@ -68,23 +69,6 @@ def _validate_b(b: object) -> float:
     return float(b)
 
 
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """(n, 3) area-weighted unit vertex normals; zero for vertices without (non-degenerate) faces."""
-    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # (m, 3), |c| = 2 · area
-    N = np.zeros_like(V)
-    for j in range(3):
-        np.add.at(N, F[:, j], c)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
-
-
-def _mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
-    """Mean length over the unique undirected edges of ``F``."""
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    E = np.unique(np.sort(E, axis=1), axis=0)
-    return float(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1).mean())
-
-
 def gaussian_normal_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object = None) -> np.ndarray:
     r"""Gaussian noise along the vertex normals: :math:`\hat v_i = v_i + x_i n_{v_i}`, :math:`x_i \sim
     \mathcal{N}(0, \sigma^2)`, :math:`\sigma = b \cdot l_e` (the paper's :math:`\mathcal{N}(0, b \cdot l_e)`,
@@ -123,9 +107,9 @@ def gaussian_normal_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: ob
     ((642, 3), dtype('float64'), True)
     """
     V, F = _validate_mesh(V, F)
-    sigma = _validate_b(b) * _mean_edge_length(V, F)
+    sigma = _validate_b(b) * mean_edge_length(V, F)
     x = np.random.default_rng(seed).normal(0.0, 1.0, size=V.shape[0]) * sigma  # (n,)
-    return V + x[:, None] * vertex_normals(V, F)
+    return V + x[:, None] * per_vertex_normals(V, F)
 
 
 def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | str,
@@ -173,14 +157,14 @@ def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | st
         raise TypeError(f"fraction must be a real number, got {type(fraction).__name__}")
     if not 0.0 <= fraction <= 1.0:
         raise ImdnetError(f"fraction must be in [0, 1], got {fraction}")
-    amplitude = _validate_b(b) * _mean_edge_length(V, F)
+    amplitude = _validate_b(b) * mean_edge_length(V, F)
     rng = np.random.default_rng(seed)
     n = V.shape[0]
     chosen = rng.choice(n, size=int(round(fraction * n)), replace=False)
     sign = rng.choice(np.array([-1.0, 1.0]), size=chosen.size)
     x = np.zeros(n)
     x[chosen] = sign * amplitude
-    return V + x[:, None] * vertex_normals(V, F)
+    return V + x[:, None] * per_vertex_normals(V, F)
 
 
 def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object = None) -> np.ndarray:
@@ -222,8 +206,8 @@ def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object 
     True
     """
     V, F = _validate_mesh(V, F)
-    sigma = _validate_b(b) * _mean_edge_length(V, F)
+    sigma = _validate_b(b) * mean_edge_length(V, F)
     g = np.random.default_rng(seed).normal(0.0, 1.0, size=V.shape) * sigma  # (n, 3)
-    N = vertex_normals(V, F)
+    N = per_vertex_normals(V, F)
     has_normal = np.any(N != 0, axis=1, keepdims=True)
     return V + np.where(has_normal, g - np.sum(g * N, axis=1, keepdims=True) * N, 0.0)

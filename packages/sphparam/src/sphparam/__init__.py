@@ -7,6 +7,7 @@ from .errors import InternalError, MeshIOError, MeshTopologyError, MeshTypeError
 from .hausdorff import hausdorff
 from .io import load_mesh, save_mesh
 from .parametrize import METHODS, check_sphere_map, parametrize
+from .raycast import RadialLocator
 from .remesh import Remesher, Remeshing, remesh
 from .repair import RepairResult, repair
 from .transfer import transfer_back
@@ -21,6 +22,7 @@ __all__ = [
     "MeshTopologyError",
     "MeshTypeError",
     "ParametrizationError",
+    "RadialLocator",
     "Remesher",
     "Remeshing",
     "RepairResult",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .mesh import doublearea
+
 
 def face_det(S: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``det[S_a, S_b, S_c]`` per face, (m,) float64; positive iff the spherical triangle is counter-clockwise."""
@@ -21,4 +23,4 @@ def solid_angles(S: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area of each 3-D triangle, (m,) float64."""
-    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    return 0.5 * doublearea(V, F)

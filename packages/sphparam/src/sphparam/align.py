@@ -7,6 +7,7 @@ import numpy as np
 from ._sphere import face_areas
 from .check import _check_arrays
 from .errors import SphparamError
+from .mesh import face_cross
 
 __all__ = ["align"]
 
@@ -29,7 +30,7 @@ def _principal_frame(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 def _normal_fit(V: np.ndarray, F: np.ndarray, S: np.ndarray) -> np.ndarray:
     """Rotation R minimising sum_f A_f |R s_f - n_f|^2 (Horn / Kabsch, face centres to unit normals)."""
-    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # length 2A: area-weighted
+    N = face_cross(V, F)  # length 2A: area-weighted
     s = S[F[:, 0]] + S[F[:, 1]] + S[F[:, 2]]
     s /= np.linalg.norm(s, axis=1, keepdims=True)
     M = N.T @ s  # sum A n s^T

@@ -9,6 +9,7 @@ import numpy as np
 from ._sphere import face_areas, face_det, solid_angles
 from .check import _check_arrays
 from .errors import SphparamError
+from .mesh import internal_angles
 
 __all__ = ["distortion"]
 
@@ -19,15 +20,6 @@ def _wpercentile(x: np.ndarray, w: np.ndarray, q) -> np.ndarray:
     cw /= cw[-1]
     idx = np.searchsorted(cw, np.asarray(q) / 100.0).clip(0, len(x) - 1)
     return x[order][idx]
-
-
-def _corner_angles_3d(P: np.ndarray, F: np.ndarray) -> np.ndarray:
-    out = np.zeros((F.shape[0], 3))
-    for j in range(3):
-        a, b, c = P[F[:, j]], P[F[:, (j + 1) % 3]], P[F[:, (j + 2) % 3]]
-        u, v = b - a, c - a
-        out[:, j] = np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
-    return out
 
 
 def _corner_angles_sphere(S: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -90,7 +82,7 @@ def distortion(V, F, S) -> dict:
     flips = int((face_det(S, F) <= 0).sum())
     sigma = np.abs(om) / A
     # ||J||_F^2 = sum_i cot(theta_i) |e_i'|^2 / (2A) with rest angles theta_i and image edges e_i'
-    ang = _corner_angles_3d(Vs, F)
+    ang = internal_angles(Vs, F)
     T = np.zeros(len(A))
     for j in range(3):
         e = S[F[:, (j + 2) % 3]] - S[F[:, (j + 1) % 3]]

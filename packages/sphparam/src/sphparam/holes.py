@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ._sphere import face_areas
 from .check import _check_arrays, check_mesh
 from .errors import MeshTopologyError, SphparamError
 
@@ -72,8 +73,8 @@ def fill_holes(V, F, *, max_fill_area: float = MAX_FILL_AREA):
     Examples
     --------
     >>> import numpy as np
-    >>> from sphparam.testing import icosphere
-    >>> V, F = icosphere(2)
+    >>> from sphparam.testing import igl_icosphere
+    >>> V, F = igl_icosphere(2)
     >>> W, G, report = fill_holes(V, F[3:])          # three faces missing
     >>> report["holes"], bool(np.array_equal(W[: len(V)], V))
     ([5], True)
@@ -86,7 +87,7 @@ def fill_holes(V, F, *, max_fill_area: float = MAX_FILL_AREA):
     loops = _boundary_loops(F0, n)
     if not loops:
         raise MeshTopologyError("holes", "the mesh has no hole to fill")
-    area_in = float(_areas(V0, F0).sum())
+    area_in = float(face_areas(V0, F0).sum())
     if not area_in > 0.0:
         raise MeshTopologyError("holes", "the mesh has zero surface area")
     patches = []
@@ -104,7 +105,7 @@ def fill_holes(V, F, *, max_fill_area: float = MAX_FILL_AREA):
     holes = []
     fill_area = 0.0
     for loop, faces in patches:  # largest first: the first one too large is the one named
-        a = float(_areas(W, faces).sum()) / area_in
+        a = float(face_areas(W, faces).sum()) / area_in
         if a > max_fill_area:
             raise MeshTopologyError(
                 "holes", f"hole with {len(loop)} boundary edges is too large for mode='holes' (its fill would be "
@@ -280,7 +281,3 @@ def _fair(V: np.ndarray, F: np.ndarray, n_fixed: int) -> np.ndarray:
     out = V.copy()
     out[n_fixed:] = X
     return out
-
-
-def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)

@@ -11,6 +11,7 @@ from . import _kernels as K
 from ._sphere import face_areas, face_det, solid_angles
 from .check import _check_arrays, check_mesh
 from .errors import InternalError, ParametrizationError, SphparamError
+from .mesh import face_cross
 
 __all__ = ["DEGREE_TOL", "METHODS", "check_sphere_map", "parametrize"]
 
@@ -201,7 +202,7 @@ def _vertex_faces(F: np.ndarray, n: int, cap: int):
 
 
 def _quadrics(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    nrm = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    nrm = face_cross(V, F)
     dbl = np.linalg.norm(nrm, axis=1)
     nrm = nrm / dbl[:, None]
     plane = np.concatenate([nrm, -np.einsum("ij,ij->i", nrm, V[F[:, 0]])[:, None]], axis=1)

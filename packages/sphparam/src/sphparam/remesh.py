@@ -11,8 +11,8 @@ from scipy.spatial import cKDTree
 import icosphere
 
 from ._arrays import as_faces, as_points, as_unit_vectors
-from ._raycast import RadialLocator
 from .errors import SphparamError
+from .raycast import RadialLocator
 
 __all__ = ["Remeshing", "Remesher", "remesh", "RULES", "CELL_ZERO", "CELL_ONE", "CELL_MULTI"]
 

@@ -44,6 +44,7 @@ from .check import _check_arrays
 from .errors import InternalError, MeshTopologyError, SphparamError
 from .hausdorff import hausdorff
 from .holes import MAX_FILL_AREA, fill_holes
+from .mesh import taubin_smoothing
 from .validate import validate_mesh
 
 __all__ = ["MODES", "RepairResult", "repair"]
@@ -125,11 +126,11 @@ class RepairResult:
 
     Examples
     --------
-    >>> from sphparam.testing import icosphere
-    >>> res = repair(*icosphere(2))
+    >>> from sphparam.testing import igl_icosphere
+    >>> res = repair(*igl_icosphere(2))
     >>> res.notes, res.genus_before, res.hausdorff["hausdorff"] < 1e-12
     (['the input already is a closed genus-0 mesh: nothing to repair'], 0, True)
-    >>> V, F = icosphere(2)
+    >>> V, F = igl_icosphere(2)
     >>> res = repair(V, F[3:])                     # three faces missing: one hole, filled
     >>> res.method, res.holes, bool(np.array_equal(res.V[: len(V)], V))
     ('holes', [5], True)
@@ -339,7 +340,7 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode
         notes.append(surf_note)
     raw_faces = len(Fs)
     _check_sphere(Vs, Fs)
-    Vs = _taubin(Vs, Fs, smooth_iterations)
+    Vs = taubin_smoothing(Vs, Fs, iterations=smooth_iterations)
     seconds["surface"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -923,22 +924,6 @@ def _solid_genus(M: np.ndarray) -> int:
             for c in (0, 1):
                 chi += (-1) ** (a + b + c) * int(C[a::2, b::2, c::2].sum())
     return max(1 - chi, 0)
-
-
-def _taubin(V: np.ndarray, F: np.ndarray, iterations: int, lam: float = 0.5, mu: float = -0.53) -> np.ndarray:
-    """Taubin lambda/mu smoothing with the uniform Laplacian (removes the staircase without shrinking)."""
-    if iterations <= 0:
-        return V
-    n = len(V)
-    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0]])
-    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2]])
-    A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
-    A.data[:] = 1.0  # each neighbour once, however many faces share the edge
-    P = sp.diags(1.0 / np.asarray(A.sum(axis=1)).reshape(-1)) @ A
-    for _ in range(iterations):
-        V = V + lam * (P @ V - V)
-        V = V + mu * (P @ V - V)
-    return np.ascontiguousarray(V)
 
 
 def _decimate(V: np.ndarray, F: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray, str]:

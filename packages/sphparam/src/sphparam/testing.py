@@ -18,7 +18,7 @@ __all__ = [
     "assert_bijective",
     "capsule",
     "faces_apart",
-    "icosphere",
+    "igl_icosphere",
     "sharp_cube",
     "sliver_sphere",
     "star",
@@ -45,12 +45,13 @@ def tetrahedron():
     return _pack(V, F)
 
 
-def icosphere(level: int = 3):
-    """Unit icosphere, midpoint-subdivided ``level`` times with re-normalisation after each level.
+def igl_icosphere(level: int = 3):
+    """Unit icosphere in libigl's vertex / face order, midpoint-subdivided ``level`` times with re-normalisation
+    after each level (not to be confused with :func:`icosphere.icosphere`, IMD-Net's icosphere in atlas order).
 
     Examples
     --------
-    >>> V, F = icosphere(2)
+    >>> V, F = igl_icosphere(2)
     >>> len(V)
     162
     """
@@ -72,7 +73,7 @@ def star(arms: int = 5, level: int = 4, length: float = 2.5, sharpness: float = 
     >>> float(np.linalg.norm(V, axis=1).max()) > 2.0
     True
     """
-    V, F = icosphere(level)
+    V, F = igl_icosphere(level)
     t = 2 * np.pi * np.arange(arms) / arms
     D = np.stack([np.cos(t), np.sin(t), 0.2 * np.ones(arms)], axis=1)
     D /= np.linalg.norm(D, axis=1, keepdims=True)
@@ -102,7 +103,7 @@ def sharp_cube(level: int = 4):
     >>> bool(np.allclose(np.abs(V).max(axis=1), 1.0))
     True
     """
-    V, F = icosphere(level)
+    V, F = igl_icosphere(level)
     return _pack(V / np.abs(V).max(axis=1, keepdims=True), F)
 
 
@@ -154,7 +155,7 @@ def add_normal_noise(V, F, scale: float = 0.5, seed: int = 0):
 
     Examples
     --------
-    >>> V, F = icosphere(2)
+    >>> V, F = igl_icosphere(2)
     >>> bool(np.abs(add_normal_noise(V, F) - V).max() > 0)
     True
     """
@@ -176,7 +177,7 @@ def faces_apart(F, k: int) -> np.ndarray:
 
     Examples
     --------
-    >>> V, F = icosphere(1)
+    >>> V, F = igl_icosphere(1)
     >>> gone = faces_apart(F, 3)
     >>> len(set(F[gone].ravel().tolist()))  # 3 faces, 9 distinct vertices
     9
@@ -199,7 +200,7 @@ def assert_bijective(S, F, n: int, tol: float = 1e-8) -> None:
 
     Examples
     --------
-    >>> V, F = icosphere(1)
+    >>> V, F = igl_icosphere(1)
     >>> assert_bijective(V, F, len(V))
     """
     S = np.asarray(S)

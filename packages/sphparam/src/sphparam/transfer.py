@@ -9,8 +9,8 @@ import numpy as np
 import icosphere
 
 from ._arrays import as_unit_vectors
-from ._raycast import RadialLocator
 from .errors import SphparamError
+from .raycast import RadialLocator
 
 __all__ = ["transfer_back"]
 

@@ -12,17 +12,16 @@ from __future__ import annotations
 import numpy as np
 from scipy import sparse
 
-from ._mesh import (
-    check_iterations,
-    check_positive,
+from sphparam.mesh import (
     doublearea,
     face_adjacency,
     face_centroids,
     mean_adjacent_distance,
     per_face_normals,
-    validate_mesh,
     vertex_update,
 )
+
+from ._mesh import check_iterations, check_positive, validate_mesh
 
 __all__ = ["bilateral_normal_filter"]
 
@@ -72,7 +71,7 @@ def bilateral_normal_filter(V: np.ndarray, F: np.ndarray, sigma_s: float = 0.35,
     with :math:`\mathcal N(i)` the **vertex ring** of face :math:`f_i` (every face sharing at least one vertex
     with it, :math:`f_i` itself excluded), :math:`A_j` the face areas and :math:`c_j` the centroids of the
     *input* mesh (fixed during the normal iterations; only the normals evolve). Then ``vertex_iters`` iterations
-    of the vertex update of Sun et al. 2007 (:func:`imdnet.baselines._mesh.vertex_update`) match the vertices to
+    of the vertex update of Sun et al. 2007 (:func:`sphparam.mesh.vertex_update`) match the vertices to
     the filtered normals.
 
     The vertex-ring neighbourhood is the default ("common vertices") of the comparison implementation released

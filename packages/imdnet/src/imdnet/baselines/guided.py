@@ -17,17 +17,16 @@ import numba as nb
 import numpy as np
 from scipy import sparse
 
-from ._mesh import (
-    check_iterations,
-    check_positive,
+from sphparam.mesh import (
     doublearea,
     face_adjacency,
     face_centroids,
     mean_adjacent_distance,
     per_face_normals,
-    validate_mesh,
     vertex_update,
 )
+
+from ._mesh import check_iterations, check_positive, validate_mesh
 from .bilateral import _normalize_rows
 
 __all__ = ["guided_normal_filter"]
@@ -189,7 +188,7 @@ def guided_normal_filter(V: np.ndarray, F: np.ndarray, radius: float = 2.0, sigm
        :math:`c_i`; :math:`l_c` is the mean centroid distance of edge-adjacent faces (of the input mesh for
        :math:`r`, of the current mesh for :math:`\sigma_s`).
     3. **Vertex update**: ``vertex_iters`` iterations of Sun et al. 2007
-       (:func:`imdnet.baselines._mesh.vertex_update`) towards the filtered normals, before the next outer
+       (:func:`sphparam.mesh.vertex_update`) towards the filtered normals, before the next outer
        iteration recomputes the normals from the moved vertices.
 
     Parameters

@@ -15,20 +15,13 @@ import numpy as np
 from scipy import sparse
 
 from imdnet.errors import ImdnetError
+from sphparam import mesh
 
-from ._mesh import check_iterations, check_positive, validate_mesh, vertex_adjacency
+from ._mesh import check_iterations, check_positive, validate_mesh
 
 __all__ = ["laplacian_smoothing", "taubin_smoothing"]
 
 WEIGHTS = ("cotangent", "uniform")
-
-
-def _uniform_operator(F: np.ndarray, n: int) -> tuple[sparse.csr_matrix, np.ndarray]:
-    """(n, n) row-stochastic neighbour-mean operator and the (n,) mask of vertices that have neighbours."""
-    A = vertex_adjacency(F, n)
-    deg = np.asarray(A.sum(axis=1)).ravel()  # (n,)
-    inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
-    return (sparse.diags(inv) @ A).tocsr(), deg > 0
 
 
 def _cotangent_operator(X: np.ndarray, F: np.ndarray, U: sparse.csr_matrix) -> sparse.csr_matrix:
@@ -101,7 +94,7 @@ def laplacian_smoothing(V: np.ndarray, F: np.ndarray, iterations: int = 10, lamb
         raise ImdnetError(f"weights must be one of {WEIGHTS}, got {weights!r}")
     if iterations == 0:
         return X
-    U, has = _uniform_operator(F, X.shape[0])
+    U, has = mesh.neighbour_mean_operator(F, X.shape[0])
     for _ in range(iterations):
         M = _cotangent_operator(X, F, U) if weights == "cotangent" else U
         X = X + lamb * np.where(has[:, None], M @ X - X, 0.0)
@@ -116,7 +109,8 @@ def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float 
     passes applies :math:`x \leftarrow x + \lambda (\bar x - x)` then :math:`x \leftarrow x + \mu (\bar x - x)`
     with the uniform neighbour mean :math:`\bar x_i` (Taubin's umbrella weights :math:`w_{ij} = 1 / |N(i)|`).
     The transfer function :math:`(1 - \lambda k)(1 - \mu k)` passes low frequencies below
-    :math:`k_{PB} = 1/\lambda + 1/\mu` (0.113 for the defaults) with little shrinkage.
+    :math:`k_{PB} = 1/\lambda + 1/\mu` (0.113 for the defaults) with little shrinkage. The arguments are
+    checked here, then :func:`sphparam.mesh.taubin_smoothing` smooths.
 
     Parameters
     ----------
@@ -159,11 +153,4 @@ def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float 
     if not (math.isfinite(mu) and mu < -lamb):
         raise ImdnetError(f"mu must be finite and < -lamb = {-lamb} (0 < lamb < -mu), got {mu}")
     iterations = check_iterations(iterations, "iterations")
-    if iterations == 0:
-        return X
-    U, has = _uniform_operator(F, X.shape[0])
-    mask = has[:, None]
-    for _ in range(iterations):
-        X = X + lamb * np.where(mask, U @ X - X, 0.0)
-        X = X + mu * np.where(mask, U @ X - X, 0.0)
-    return X
+    return mesh.taubin_smoothing(X, F, lamb, mu, iterations)

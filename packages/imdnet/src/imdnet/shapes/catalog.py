@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import doublearea
 
 from ._primitives import _edge_for, _manifold3d, _normalize, _segments, _solid, _to_arrays
 from .remesh import isotropic_remesh
@@ -23,7 +24,7 @@ def _remeshed(part, n_vertices: int):
 
     V, F = _to_arrays(part)
     V = _normalize(V)
-    area = float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
+    area = float(0.5 * doublearea(V, F).sum())
     W, G = isotropic_remesh(V, F, _edge_for(area, n_vertices), iterations=5)
     sphparam.check_mesh(W, G)  # raises MeshTopologyError naming the failed test
     return _normalize(W), G

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import doublearea
 
 from ._primitives import _build_ops, _edge_for, _normalize, _to_arrays
 from .quality import triangle_angles
@@ -105,7 +106,7 @@ def _finish(part, target_edge, n_vertices, iterations=5):
         return None
     V, F = _to_arrays(part)
     V = _normalize(V)
-    area = float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
+    area = float(0.5 * doublearea(V, F).sum())
     L = float(target_edge) if target_edge is not None else _edge_for(area, n_vertices)
     W, G = isotropic_remesh(V, F, L, iterations=iterations)
     try:

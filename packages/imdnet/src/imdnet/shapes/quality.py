@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import internal_angles
 
 __all__ = ["triangle_angles"]
 
@@ -36,9 +37,4 @@ def triangle_angles(V, F) -> np.ndarray:
         raise ImdnetError(f"V must be (n, 3), got {V.shape}")
     if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
         raise ImdnetError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
-    out = np.zeros(F.shape)
-    for j in range(3):
-        u = V[F[:, (j + 1) % 3]] - V[F[:, j]]
-        w = V[F[:, (j + 2) % 3]] - V[F[:, j]]
-        out[:, j] = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w)))
-    return out
+    return np.degrees(internal_angles(V, F))

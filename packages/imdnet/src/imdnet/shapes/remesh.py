@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import face_cross, per_face_normals, per_vertex_normals, unique_edges
 
 __all__ = ["isotropic_remesh", "feature_edges"]
 
@@ -68,11 +69,6 @@ def _unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return key[0::2].copy(), np.stack([face[0::2], face[1::2]], axis=1)
 
 
-def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-
-
 def feature_edges(V, F, feature_angle: float = 30.0) -> np.ndarray:
     """Edges whose dihedral angle (angle between the two face normals) exceeds ``feature_angle``.
 
@@ -102,7 +98,7 @@ def feature_edges(V, F, feature_angle: float = 30.0) -> np.ndarray:
     if not 0.0 < feature_angle < 180.0:
         raise ImdnetError(f"feature_angle must be in (0, 180) degrees, got {feature_angle}")
     E, EF = _unique_edges(F)
-    N = _face_normals(V, F)
+    N = per_face_normals(V, F)
     cos = np.einsum("ij,ij->i", N[EF[:, 0]], N[EF[:, 1]])
     return E[cos < np.cos(np.radians(feature_angle))]
 
@@ -336,9 +332,7 @@ class _Work:
 
     def edges(self) -> np.ndarray:
         F = np.array([f for f in self.F if f is not None], dtype=np.int64)
-        E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-        key = np.unique(E[:, 0] * len(self.P) + E[:, 1])
-        return np.stack([key // len(self.P), key % len(self.P)], axis=1)
+        return unique_edges(F)
 
     def export(self):
         alive = np.array(self.alive)
@@ -398,12 +392,7 @@ def _relax(V, F, rank, feat, V0, F0, E0, lam=0.5, min_dot=0.5):
     np.add.at(deg, E[:, 0], 1)
     np.add.at(deg, E[:, 1], 1)
     centroid = A / deg[:, None]
-    # area-weighted vertex normals
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    vn = np.zeros((n, 3))
-    for j in range(3):
-        np.add.at(vn, F[:, j], fn)
-    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+    vn = per_vertex_normals(V, F)
     d = centroid - V
     d -= np.einsum("ij,ij->i", d, vn)[:, None] * vn
     Vn = V + lam * d
@@ -435,9 +424,9 @@ def _relax(V, F, rank, feat, V0, F0, E0, lam=0.5, min_dot=0.5):
         Vn[reg] = C
     Vn[rank == 2] = V[rank == 2]
     # undo moves that fold faces
-    n0 = _face_normals(V, F)
+    n0 = per_face_normals(V, F)
     for _ in range(10):
-        n1 = np.cross(Vn[F[:, 1]] - Vn[F[:, 0]], Vn[F[:, 2]] - Vn[F[:, 0]])
+        n1 = face_cross(Vn, F)
         l1 = np.linalg.norm(n1, axis=1)
         badf = (np.einsum("ij,ij->i", n0, n1) <= min_dot * l1) | (l1 <= 0)
         if not badf.any():

@@ -9,6 +9,8 @@ from __future__ import annotations
 import igl
 import numpy as np
 
+__all__ = ["RadialLocator"]
+
 
 class RadialLocator:
     """Locate directions in a chordal mesh whose vertices lie on the unit sphere.
@@ -19,6 +21,16 @@ class RadialLocator:
         Unit vectors; the triangles ``F`` must be positively oriented about the origin.
     F : (m, 3) int64 array
         Triangles with indices already checked to be in ``0..n-1``.
+
+    Examples
+    --------
+    The spherical centroids of an icosphere's faces lie in those faces:
+
+    >>> import icosphere, numpy as np
+    >>> S, F = icosphere.icosphere(1)
+    >>> face, bary = RadialLocator(S, F).locate(S[F].mean(axis=1))
+    >>> bool(np.array_equal(face, np.arange(len(F)))), bool(np.allclose(bary, 1 / 3))
+    (True, True)
     """
 
     def __init__(self, S: np.ndarray, F: np.ndarray):

@@ -1,0 +1,532 @@
+r"""Mesh primitives shared by every package: per-face and per-vertex quantities, edges, adjacency, the vertex
+update of Sun et al. and Taubin smoothing.
+
+The functions take arrays that are already checked (``V`` (n, 3) float64, ``F`` (m, 3) int64 with indices in
+``0..n-1``, e.g. by :func:`sphparam.check_mesh` or a package's own boundary checks) and never modify them.
+Everything is vectorised numpy / scipy.sparse, the vertex update one numba kernel.
+"""
+
+from __future__ import annotations
+
+import igl
+import numba as nb
+import numpy as np
+from scipy import sparse
+
+__all__ = [
+    "face_cross",
+    "per_face_normals",
+    "doublearea",
+    "face_centroids",
+    "per_vertex_normals",
+    "internal_angles",
+    "unique_edges",
+    "mean_edge_length",
+    "face_adjacency",
+    "vertex_adjacency",
+    "mean_adjacent_distance",
+    "neighbour_mean_operator",
+    "vertex_update",
+    "taubin_smoothing",
+]
+
+
+def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Edge cross products ``(v1 - v0) x (v2 - v0)`` of every triangle: twice the area times the unit normal.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    C : (m, 3) float64 array
+        ``|C[f]|`` is :func:`doublearea`, ``C[f] / |C[f]|`` the :func:`per_face_normals` (right-hand rule).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> face_cross(np.eye(3), np.array([[0, 1, 2]]))
+    array([[1., 1., 1.]])
+    """
+    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+
+def per_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unit face normals (right-hand rule on the corner order); zero rows for zero-area faces.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    N : (m, 3) float64 array
+        Unit normals, counter-clockwise corners seen from the side ``N`` points to.
+
+    Raises
+    ------
+    ValueError
+        If ``F`` indexes outside ``0..n-1`` (checked here: libigl would crash the process).
+
+    Notes
+    -----
+    libigl's ``per_face_normals``: the same numbers as ``face_cross(V, F)`` divided by its norm, bit for bit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> per_face_normals(np.eye(3), np.array([[0, 1, 2]])).round(4)
+    array([[0.5774, 0.5774, 0.5774]])
+    """
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if len(F) == 0:
+        return np.zeros((0, 3))
+    if F.min() < 0 or F.max() >= len(V):
+        raise ValueError(f"F must index vertices 0..{len(V) - 1}, got indices {F.min()}..{F.max()}")
+    return np.ascontiguousarray(igl.per_face_normals(V, F, np.zeros(3)))
+
+
+def doublearea(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Twice the triangle areas (libigl's ``doublearea``).
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    A2 : (m,) float64 array
+        ``|(v1 - v0) x (v2 - v0)|``, >= 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> doublearea(np.eye(3), np.array([[0, 1, 2]])).round(6)
+    array([1.732051])
+    """
+    return np.linalg.norm(face_cross(V, F), axis=1)
+
+
+def face_centroids(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle centroids, the mean of the three corners.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    C : (m, 3) float64 array
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> face_centroids(np.eye(3), np.array([[0, 1, 2]])).round(4)
+    array([[0.3333, 0.3333, 0.3333]])
+    """
+    return (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
+
+
+def per_vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals: the normalised sum of :func:`face_cross` over the incident faces.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles, consistently oriented (else the sum is meaningless).
+
+    Returns
+    -------
+    N : (n, 3) float64 array
+        Unit normals; zero rows for vertices in no face of non-zero area (or whose face normals cancel).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(2)
+    >>> bool(np.all(np.einsum("ij,ij->i", per_vertex_normals(V, F), V) > 0.99))  # radial on a sphere
+    True
+    """
+    c = face_cross(V, F)  # (m, 3), |c| = 2 · area
+    N = np.zeros_like(V)
+    for j in range(3):
+        np.add.at(N, F[:, j], c)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+
+
+def internal_angles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The corner angles of every triangle (libigl's ``internal_angles``), robust near 0 and 180 degrees.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    A : (m, 3) float64 array
+        ``A[f, j]`` is the angle in radians at corner ``F[f, j]`` (``atan2(|u x w|, u · w)``); each row sums to
+        pi, zero-length edges give 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.degrees(internal_angles(np.eye(3), np.array([[0, 1, 2]]))).round(6).tolist()
+    [[60.0, 60.0, 60.0]]
+    """
+    out = np.zeros((F.shape[0], 3))
+    for j in range(3):
+        u = V[F[:, (j + 1) % 3]] - V[F[:, j]]
+        w = V[F[:, (j + 2) % 3]] - V[F[:, j]]
+        out[:, j] = np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w))
+    return out
+
+
+def unique_edges(F: np.ndarray) -> np.ndarray:
+    """The undirected edges of the triangles, each once.
+
+    Parameters
+    ----------
+    F : (m, 3) int64 array
+        Triangles.
+
+    Returns
+    -------
+    E : (k, 2) int64 array
+        ``E[:, 0] < E[:, 1]`` (for non-degenerate faces), rows sorted lexicographically.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> unique_edges(np.array([[0, 1, 2], [2, 1, 3]]))
+    array([[0, 1],
+           [0, 2],
+           [1, 2],
+           [1, 3],
+           [2, 3]])
+    """
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])  # (3m, 2) half-edges
+    return np.unique(np.sort(E, axis=1), axis=0)
+
+
+def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
+    """Mean length over the :func:`unique_edges` of ``F`` (the noise scale ``l_e`` of the denoising papers).
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles (at least one).
+
+    Returns
+    -------
+    l_e : float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> mean_edge_length(np.eye(3), np.array([[0, 1, 2]])).__round__(6)
+    1.414214
+    """
+    E = unique_edges(F)
+    return float(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1).mean())
+
+
+def face_adjacency(F: np.ndarray, n_vertices: int, kind: str = "edge") -> sparse.csr_matrix:
+    """Face-to-face adjacency as a symmetric sparse 0/1 matrix without diagonal.
+
+    Parameters
+    ----------
+    F : (m, 3) int64 array
+        Triangles (indices in ``0..n_vertices-1``).
+    n_vertices : int
+        Number of vertices ``n``.
+    kind : {"edge", "vertex"}
+        ``"edge"``: faces sharing an edge (two vertices); ``"vertex"``: faces sharing at least one vertex (the
+        vertex ring of a face, its edge neighbours included).
+
+    Returns
+    -------
+    A : (m, m) scipy.sparse.csr_matrix of float64
+        ``A[i, j] = 1`` iff faces ``i != j`` are adjacent; sorted column indices.
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is neither ``"edge"`` nor ``"vertex"``.
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(1)
+    >>> E, R = face_adjacency(F, len(V), "edge"), face_adjacency(F, len(V), "vertex")
+    >>> int(E.sum(axis=1).max()), int(R.sum(axis=1).min()), int(R.sum(axis=1).max())
+    (3, 11, 12)
+    """
+    if kind not in ("edge", "vertex"):
+        raise ValueError(f"kind must be 'edge' or 'vertex', got {kind!r}")
+    m = F.shape[0]
+    M = sparse.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), F.ravel())), shape=(m, n_vertices))
+    M.sum_duplicates()
+    M.data[:] = 1.0  # a face with a repeated corner counts that vertex once
+    S = (M @ M.T).tocoo()  # (m, m) number of shared vertices
+    keep = S.row != S.col
+    if kind == "edge":
+        keep &= S.data >= 2
+    A = sparse.csr_matrix((np.ones(int(keep.sum())), (S.row[keep], S.col[keep])), shape=(m, m))
+    A.sort_indices()
+    return A
+
+
+def vertex_adjacency(F: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
+    """Vertex-to-vertex adjacency (the mesh edges) as a symmetric sparse 0/1 matrix without diagonal.
+
+    Parameters
+    ----------
+    F : (m, 3) int64 array
+        Triangles (indices in ``0..n_vertices-1``).
+    n_vertices : int
+        Number of vertices ``n``.
+
+    Returns
+    -------
+    A : (n, n) scipy.sparse.csr_matrix of float64
+        ``A[i, j] = 1`` iff ``i != j`` share an edge; sorted column indices.
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(1)
+    >>> int(vertex_adjacency(F, len(V)).sum()) // 2  # edges of a closed triangle mesh: 3 m / 2
+    120
+    """
+    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0]])
+    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2]])
+    keep = i != j
+    A = sparse.csr_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(n_vertices, n_vertices))
+    A.sum_duplicates()
+    A.data[:] = 1.0
+    A.sort_indices()
+    return A
+
+
+def neighbour_mean_operator(F: np.ndarray, n_vertices: int) -> tuple[sparse.csr_matrix, np.ndarray]:
+    """The uniform neighbour mean (umbrella operator): ``(U @ V)[i]`` is the mean of the edge neighbours of ``i``.
+
+    Parameters
+    ----------
+    F : (m, 3) int64 array
+        Triangles (indices in ``0..n_vertices-1``).
+    n_vertices : int
+        Number of vertices ``n``.
+
+    Returns
+    -------
+    U : (n, n) scipy.sparse.csr_matrix of float64
+        Row-stochastic on the rows of vertices with neighbours, zero rows for the others.
+    has_neighbours : (n,) bool array
+        Which vertices have at least one edge neighbour.
+
+    Examples
+    --------
+    >>> import icosphere, numpy as np
+    >>> V, F = icosphere.icosphere(1)
+    >>> U, has = neighbour_mean_operator(F, len(V))
+    >>> bool(np.allclose(U.sum(axis=1), 1)), bool(has.all())
+    (True, True)
+    """
+    A = vertex_adjacency(F, n_vertices)
+    deg = np.asarray(A.sum(axis=1)).ravel()  # (n,)
+    inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
+    return (sparse.diags(inv) @ A).tocsr(), deg > 0
+
+
+def mean_adjacent_distance(C: np.ndarray, A: sparse.csr_matrix) -> float:
+    """Mean distance ``|c_i - c_j|`` over the nonzero entries of ``A`` (e.g. centroids of edge-adjacent faces).
+
+    Parameters
+    ----------
+    C : (k, 3) float64 array
+        Points, one per row and column of ``A``.
+    A : (k, k) scipy.sparse matrix
+        Which pairs count (e.g. :func:`face_adjacency`).
+
+    Returns
+    -------
+    d : float
+        ``nan`` if ``A`` has no entry.
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(2)
+    >>> d = mean_adjacent_distance(face_centroids(V, F), face_adjacency(F, len(V), "edge"))
+    >>> bool(0.1 < d < 0.2)
+    True
+    """
+    rows, cols = A.nonzero()
+    if rows.size == 0:
+        return float("nan")
+    return float(np.linalg.norm(C[rows] - C[cols], axis=1).mean())
+
+
+def vertex_update(V: np.ndarray, F: np.ndarray, N: np.ndarray, iterations: int,
+                  movable: np.ndarray | None = None, tol: float | None = None) -> np.ndarray:
+    r"""Move the vertices to match target face normals (the iterative update of Sun et al. 2007).
+
+    Each iteration sets, for every vertex :math:`x_i` with incident faces :math:`F(i)`,
+
+    .. math:: x_i \leftarrow x_i + \frac{1}{|F(i)|} \sum_{f \in F(i)} n_f \, \big(n_f \cdot (c_f - x_i)\big)
+
+    with :math:`c_f` the centroid of face ``f`` in the current mesh (Jacobi style: all vertices move at once).
+    Vertices in no face stay where they are. X. Sun, P. L. Rosin, R. R. Martin, F. C. Langbein, "Fast and
+    effective feature-preserving mesh denoising", IEEE TVCG 13(5), 2007 (Eq. 11 / 12).
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions (not modified).
+    F : (m, 3) int64 array
+        Triangles.
+    N : (m, 3) float64 array
+        Target unit face normals (zero rows are allowed: such faces exert no pull).
+    iterations : int
+        Number of updates, ``>= 0``.
+    movable : (n,) bool array, optional
+        Only these vertices move (default: all).
+    tol : float, optional
+        Stop early, after the first iteration in which no vertex moved more than ``tol`` × the mean length of
+        the faces' edges in ``V`` (``iterations`` is then the cap).
+
+    Returns
+    -------
+    X : (n, 3) float64 array
+        A new array.
+
+    Examples
+    --------
+    A tent flattened onto the plane z = 0: the target normal is +z for both faces.
+
+    >>> import numpy as np
+    >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.3]])
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> X = vertex_update(V, F, np.tile([0.0, 0.0, 1.0], (2, 1)), 200)
+    >>> bool(np.ptp(X[:, 2]) < 1e-6), bool(np.allclose(X[:, :2], V[:, :2]))
+    (True, True)
+    """
+    X = np.array(V, dtype=np.float64, copy=True)
+    if iterations == 0:
+        return X
+    n = len(X)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    N = np.ascontiguousarray(N, dtype=np.float64)
+    deg = np.bincount(F.ravel(), minlength=n).astype(np.float64)  # (n,) faces per vertex, with multiplicity
+    inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
+    if movable is not None:
+        inv[~np.asarray(movable, dtype=bool)] = 0.0
+    limit = -1.0
+    if tol is not None and len(F):
+        corners = X[F]  # (m, 3, 3); every edge of a closed mesh is met twice: the mean over its unique edges
+        limit = (tol * float(np.linalg.norm(corners[:, [1, 2, 0]] - corners, axis=2).mean())) ** 2
+    elif tol is not None:
+        limit = 0.0
+    _vertex_iterations(X, F, N, inv, int(iterations), limit)
+    return X
+
+
+@nb.njit(cache=True)
+def _vertex_iterations(X, F, N, inv, iterations, limit):
+    """The iterations of :func:`vertex_update` in place on ``X``; ``inv`` is 1 / (faces per vertex), 0 for a
+    vertex that stays; stops after an iteration whose largest squared step is ``<= limit`` (never if < 0)."""
+    acc = np.empty_like(X)
+    for _ in range(iterations):
+        acc[:] = 0.0
+        for f in range(len(F)):
+            a, b, c = F[f, 0], F[f, 1], F[f, 2]
+            n0, n1, n2 = N[f, 0], N[f, 1], N[f, 2]
+            c0 = (X[a, 0] + X[b, 0] + X[c, 0]) / 3.0
+            c1 = (X[a, 1] + X[b, 1] + X[c, 1]) / 3.0
+            c2 = (X[a, 2] + X[b, 2] + X[c, 2]) / 3.0
+            for v in (a, b, c):
+                d = n0 * (c0 - X[v, 0]) + n1 * (c1 - X[v, 1]) + n2 * (c2 - X[v, 2])
+                acc[v, 0] += n0 * d
+                acc[v, 1] += n1 * d
+                acc[v, 2] += n2 * d
+        largest = 0.0
+        for v in range(len(X)):
+            s0, s1, s2 = acc[v, 0] * inv[v], acc[v, 1] * inv[v], acc[v, 2] * inv[v]
+            X[v, 0] += s0
+            X[v, 1] += s1
+            X[v, 2] += s2
+            largest = max(largest, s0 * s0 + s1 * s1 + s2 * s2)
+        if largest <= limit:
+            break
+
+
+def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float = -0.53,
+                     iterations: int = 10) -> np.ndarray:
+    r"""Taubin's λ|μ smoothing with the uniform neighbour mean (smooths without the shrinking of Laplacian steps).
+
+    G. Taubin, "A signal processing approach to fair surface design", SIGGRAPH 1995. Each of the ``iterations``
+    passes applies :math:`x \leftarrow x + \lambda (\bar x - x)` then :math:`x \leftarrow x + \mu (\bar x - x)`,
+    :math:`\bar x_i` the mean of the edge neighbours of vertex ``i``, each neighbour once
+    (:func:`neighbour_mean_operator`). Vertices without neighbours never move. The arguments are not checked
+    (Taubin's condition is :math:`0 < \lambda < -\mu`); :func:`imdnet.baselines.taubin_smoothing` is the checked
+    entry point.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions (not modified).
+    F : (m, 3) int64 array
+        Triangles.
+    lamb : float
+        Shrinking step λ.
+    mu : float
+        Inflating step μ.
+    iterations : int
+        Number of λ|μ passes (2 × ``iterations`` steps).
+
+    Returns
+    -------
+    X : (n, 3) float64 array
+        A new array.
+
+    Examples
+    --------
+    >>> import icosphere, numpy as np
+    >>> V, F = icosphere.icosphere(2)
+    >>> W = V + 0.01 * np.random.default_rng(0).standard_normal(V.shape)
+    >>> roughness = lambda X: float(abs(np.linalg.norm(X, axis=1) - 1).max())
+    >>> bool(roughness(taubin_smoothing(W, F)) < 0.6 * roughness(W))
+    True
+    """
+    X = np.array(V, dtype=np.float64, copy=True)
+    if iterations <= 0:
+        return X
+    U, has = neighbour_mean_operator(F, X.shape[0])
+    mask = has[:, None]
+    for _ in range(iterations):
+        X = X + lamb * np.where(mask, U @ X - X, 0.0)
+        X = X + mu * np.where(mask, U @ X - X, 0.0)
+    return X

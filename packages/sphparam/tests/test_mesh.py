@@ -1,0 +1,84 @@
+"""sphparam.mesh: the shared primitives against slow loops, their identities, and the checks they make."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sphparam import mesh
+from sphparam.testing import igl_icosphere, star
+
+
+@pytest.fixture(params=["sphere", "noisy_star"])
+def VF(request):
+    if request.param == "sphere":
+        return igl_icosphere(2)
+    V, F = star(level=2)
+    return V + 0.02 * np.random.default_rng(0).standard_normal(V.shape), F
+
+
+def test_face_quantities_match_loops(VF):
+    V, F = VF
+    N, A2, C, ang = mesh.per_face_normals(V, F), mesh.doublearea(V, F), mesh.face_centroids(V, F), \
+        mesh.internal_angles(V, F)
+    for f, (a, b, c) in enumerate(F):
+        cr = np.cross(V[b] - V[a], V[c] - V[a])
+        assert np.allclose(N[f], cr / np.linalg.norm(cr), atol=1e-14)
+        assert math.isclose(A2[f], np.linalg.norm(cr), rel_tol=1e-14)
+        assert np.allclose(C[f], (V[a] + V[b] + V[c]) / 3, atol=1e-15)
+        for j in range(3):
+            u, w = V[F[f, (j + 1) % 3]] - V[F[f, j]], V[F[f, (j + 2) % 3]] - V[F[f, j]]
+            assert math.isclose(ang[f, j], math.acos(np.dot(u, w) / np.linalg.norm(u) / np.linalg.norm(w)),
+                                rel_tol=1e-9)
+    assert np.allclose(ang.sum(axis=1), np.pi)
+    np.testing.assert_array_equal(mesh.per_face_normals(V, F) * A2[:, None] != 0, mesh.face_cross(V, F) != 0)
+
+
+def test_vertex_normals_match_loop(VF):
+    V, F = VF
+    ref = np.zeros_like(V)
+    for a, b, c in F:
+        cr = np.cross(V[b] - V[a], V[c] - V[a])
+        ref[[a, b, c]] += cr
+    ref /= np.linalg.norm(ref, axis=1, keepdims=True)
+    np.testing.assert_allclose(mesh.per_vertex_normals(V, F), ref, atol=1e-14)
+
+
+def test_edges_and_adjacency_match_loops(VF):
+    V, F = VF
+    edges = sorted({tuple(sorted((int(f[j]), int(f[(j + 1) % 3])))) for f in F for j in range(3)})
+    E = mesh.unique_edges(F)
+    assert E.tolist() == [list(e) for e in edges]
+    assert len(V) - len(E) + len(F) == 2  # Euler characteristic of a sphere
+    assert math.isclose(mesh.mean_edge_length(V, F), np.mean([np.linalg.norm(V[a] - V[b]) for a, b in edges]),
+                        rel_tol=1e-12)
+    A = mesh.vertex_adjacency(F, len(V))
+    assert sorted(zip(*A.nonzero())) == sorted(edges + [(b, a) for a, b in edges])
+    Fe, Fv = mesh.face_adjacency(F, len(V), "edge"), mesh.face_adjacency(F, len(V), "vertex")
+    sets = [set(f.tolist()) for f in F]
+    for i in range(0, len(F), 17):
+        assert set(Fe[i].indices) == {j for j in range(len(F)) if j != i and len(sets[i] & sets[j]) == 2}
+        assert set(Fv[i].indices) == {j for j in range(len(F)) if j != i and sets[i] & sets[j]}
+    U, has = mesh.neighbour_mean_operator(F, len(V))
+    assert has.all()
+    np.testing.assert_allclose(U @ V, (A @ V) / A.sum(axis=1), atol=1e-15)
+
+
+def test_taubin_smoothing_keeps_a_sphere_and_moves_no_isolated_vertex():
+    V, F = igl_icosphere(2)
+    V = np.vstack([V, [[5.0, 5.0, 5.0]]])  # a vertex in no face
+    X = mesh.taubin_smoothing(V, F)
+    assert X[-1].tolist() == [5.0, 5.0, 5.0]
+    assert abs(np.linalg.norm(X[:-1], axis=1) - 1).max() < 0.03  # Taubin: neither shrinks nor inflates much
+    np.testing.assert_array_equal(mesh.taubin_smoothing(V, F, iterations=0), V)
+
+
+def test_checks():
+    V, F = igl_icosphere(1)
+    with pytest.raises(ValueError, match="F must index vertices"):
+        mesh.per_face_normals(V, F + len(V))
+    with pytest.raises(ValueError, match="F must index vertices"):
+        mesh.per_face_normals(V, F - 1)
+    with pytest.raises(ValueError, match="kind must be 'edge' or 'vertex'"):
+        mesh.face_adjacency(F, len(V), "corner")
+    assert mesh.per_face_normals(V, F[:0]).shape == (0, 3)
