@@ -102,5 +102,22 @@ run_capture "$imd" denoise example/example_noisy.ply -o example/denoised.ply -r 
 [ "$rc" -eq 0 ] || fail "imd denoise (warm): exit $rc"
 if grep -q "compiling geometry kernels" "$work/err"; then fail "the second imd denoise printed the compile notice"; fi
 
+step "the README's install line, with the extras"
+line="$(grep -m1 '^pip install ./packages/icosphere' README.md)" || fail "README.md has no install line"
+(eval "${line/pip install/\"$py\" -m pip install --quiet}")
+smoke "import pyvista, matplotlib, manifold3d"
+"$imd" --version
+
+shared="$repo/../shared/data/meshes/armadillo.ply"
+if [ -f "$shared" ]; then
+    step "imd denoise of a shared mesh (armadillo), default level"
+    run_capture "$imd" noise "$shared" -o noisy_armadillo.ply --noise 0.2
+    [ "$rc" -eq 0 ] || fail "imd noise: exit $rc"
+    run_capture "$imd" denoise noisy_armadillo.ply -o denoised_armadillo.ply --gt "$shared"
+    [ "$rc" -eq 0 ] && [ -s "$work/denoised_armadillo.ply" ] || fail "imd denoise of the shared armadillo: exit $rc"
+else
+    echo "fresh install: ../shared/data/meshes absent: the shared-mesh run is skipped"
+fi
+
 step "done"
 echo "fresh install: passed in $((SECONDS - start)) s"
