@@ -5,6 +5,7 @@ from .check import check_mesh
 from .distortion import distortion
 from .errors import InternalError, MeshIOError, MeshTopologyError, MeshTypeError, ParametrizationError, SphparamError
 from .hausdorff import hausdorff
+from .holes import fill_holes
 from .io import load_mesh, save_mesh
 from .parametrize import METHODS, check_sphere_map, parametrize
 from .raycast import RadialLocator
@@ -31,6 +32,7 @@ __all__ = [
     "check_mesh",
     "check_sphere_map",
     "distortion",
+    "fill_holes",
     "hausdorff",
     "load_mesh",
     "parametrize",
