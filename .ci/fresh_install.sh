@@ -69,7 +69,7 @@ has_license imd-icoconv
 
 step "pip install ./packages/imdnet"
 pip_install ./packages/imdnet
-smoke "import imdnet; from imdnet.denoise import load_default_model; net, _ = load_default_model(); \
+smoke "import imdnet; from imdnet.pipeline import load_default_model; net, _ = load_default_model(); \
 print('  imdnet', imdnet.__version__, 'default model r =', net.r)"
 has_license imdnet
 

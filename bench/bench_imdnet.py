@@ -2,7 +2,7 @@
 
 Tables printed:
   1. training step (forward + backward + Adam) time and peak RSS at r=5 and r=6, batch 8, paper widths;
-  2. `imdnet.denoise.run` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
+  2. `imdnet.pipeline.run` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
      at and at r=6 (each once), and on a noisy procedural CAD part (`cad_shape(1001)`, ~15k vertices, b = 0.1
      and 0.5: the guided transfer's two slow cases, the crease rule to its iteration cap and with patch
      guidance) at the model's r: time and peak RSS per stage, and the normal filter's own time (targets on the
@@ -54,7 +54,7 @@ def train_step(r: int, batch: int) -> None:
 
 
 def denoise_run(mesh: str, r: int | None) -> None:
-    from imdnet.denoise import load_default_model, run
+    from imdnet.pipeline import load_default_model, run
     from sphparam.io import load_mesh
 
     V, F = load_mesh(mesh)
@@ -92,7 +92,7 @@ def main():
     if not args.skip_denoise:
         import json
 
-        from imdnet.denoise import DEFAULT_MODEL
+        from imdnet.pipeline import DEFAULT_MODEL
 
         if not DEFAULT_MODEL.is_file():
             print(f"\nskipped denoise: no default model at {DEFAULT_MODEL}")

@@ -57,7 +57,7 @@ BATCH = 8
 def default_widths() -> tuple[int, ...]:
     """Widths of the shipped default model (its stored config)."""
     from imdnet.checkpoint import load_model
-    from imdnet.denoise import DEFAULT_MODEL
+    from imdnet.pipeline import DEFAULT_MODEL
 
     return tuple(load_model(DEFAULT_MODEL)[0].widths)
 

@@ -8,7 +8,7 @@ validation parts of `imd dataset cad`'s `split.json`), at every noise level b (t
               (`DenoiseResult.surface_normals_of`; "field noisy": the noisy remeshing's, what the network got);
   aliasing    the same measure for the *clean* mesh pushed through the same remesh operator: the floor of the
               field at this level (what the icosphere cannot represent of the surface);
-  imd E_θ     `imdnet.denoise.run` with its defaults (guided transfer) in the user's connectivity, and its E_D.
+  imd E_θ     `imdnet.pipeline.run` with its defaults (guided transfer) in the user's connectivity, and its E_D.
 The spherical maps of the noisy copies are shared by every model (cached with --cache), so only the network and
 the transfer run per model. Prints the mean per (model, group, b), then one line per model with the mean over
 groups and levels of each measure's ratio to the first model's (below 1: better than the first).
@@ -32,8 +32,8 @@ from experiments._shared import noisy_map, surface_angle
 from experiments.eval_guided import normalised, shapes
 from imdnet.benchmark import noisy_copy
 from imdnet.checkpoint import model_parametrization
-from imdnet.denoise import from_pretrained, run
 from imdnet.metrics import angular_error, distance_error
+from imdnet.pipeline import from_pretrained, run
 from sphparam import validate_mesh
 
 

@@ -7,7 +7,7 @@ validation parts of the real CAD parts that `imd dataset cad` prepared in DIR (i
 level b (Gaussian along the normals, σ = b · mean edge length, the noise of `imd bench`:
 `imdnet.benchmark.noisy_copy`, seed 0), compare
   noisy       the input;
-  imd         `imdnet.denoise.run` with its defaults (the "guided" transfer, strength measured on the input);
+  imd         `imdnet.pipeline.run` with its defaults (the "guided" transfer, strength measured on the input);
   normals     the previous default transfer ("normals", 3 iterations), same network pass;
   bnf, gnf    the project's bilateral and guided normal filters with their published defaults;
 scored against the clean mesh: E_θ (mean face-normal angle, degrees), E_D (mean vertex distance) and the
@@ -34,8 +34,8 @@ from experiments._shared import SHARED, noisy_map
 from imdnet.baselines import bilateral_normal_filter, guided_normal_filter
 from imdnet.benchmark import noisy_copy
 from imdnet.checkpoint import load_model, model_parametrization
-from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error, distance_error
+from imdnet.pipeline import DEFAULT_MODEL, run
 from imdnet.shapes import cad_shape
 from sphparam import hausdorff, validate_mesh
 from sphparam.io import load_mesh, save_mesh

@@ -22,9 +22,9 @@ import numpy as np
 
 from experiments._shared import SHARED, angles, noisy_map
 from imdnet.checkpoint import load_model, model_parametrization
-from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
+from imdnet.pipeline import DEFAULT_MODEL, run
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
 from sphparam.mesh import face_adjacency, per_face_normals

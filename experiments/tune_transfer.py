@@ -1,11 +1,11 @@
 """How many vertex-update iterations should `imd denoise` use to go back to the user's connectivity?
 
-Chooses `imdnet.denoise.DEFAULT_REFINE["normals"]` on meshes that are neither the model's validation meshes (which
+Chooses `imdnet.pipeline.DEFAULT_REFINE["normals"]` on meshes that are neither the model's validation meshes (which
 `experiments/eval_denoise.py` reports on) nor, ideally, its training shapes (on those the network is better than on
 new shapes, which favours following it further): give mesh files or folders (e.g. fresh procedural shapes,
 `imd dataset synth 20 -o DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise
 level b (Gaussian along normals, σ = b · mean edge length, noise seed = level index), the noisy copy is
-parametrized once (cached with --cache) and denoised with `imdnet.denoise.run` for each transfer:
+parametrized once (cached with --cache) and denoised with `imdnet.pipeline.run` for each transfer:
   normals k   the vertex update from the noisy positions towards the network's normal field, k iterations;
   displ. 10   the cell displacements, then 10 iterations on multi-vertex cells (the previous default);
   no net k    the "normals" transfer with the identity instead of the network (the normals of the noisy
@@ -28,10 +28,10 @@ import numpy as np
 from experiments._shared import SHARED, noisy_map
 from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.data.build import find_meshes
-from imdnet.denoise import DEFAULT_MODEL, run
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
+from imdnet.pipeline import DEFAULT_MODEL, run
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
 

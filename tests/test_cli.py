@@ -51,7 +51,7 @@ def test_unknown_command_fails():
 
 #: (command, option, the CLI's own copy of the choices, where the library keeps them)
 CHOICES = [
-    (["denoise"], "--transfer", "imd_cli.denoise:TRANSFERS", "imdnet.denoise:TRANSFERS"),
+    (["denoise"], "--transfer", "imd_cli.denoise:TRANSFERS", "imdnet.pipeline:TRANSFERS"),
     (["remesh"], "--method", "imd_cli.remesh:METHODS", "sphparam:METHODS"),
     (["remesh"], "--rule", "imd_cli.remesh:RULES", "sphparam.remesh:RULES"),
     (["train"], "--arch", "imd_cli.train:ARCHS", "imdnet.models:ARCHS"),

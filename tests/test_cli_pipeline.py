@@ -9,8 +9,8 @@ from typer.testing import CliRunner
 import icosphere
 from imd_cli.app import app
 from imdnet.checkpoint import load_model, save_model
-from imdnet.denoise import DEFAULT_REFINE, denoise
 from imdnet.models import IMDNet
+from imdnet.pipeline import DEFAULT_REFINE, denoise
 from sphparam.io import load_mesh, save_mesh
 
 from .conftest import blob

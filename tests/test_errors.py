@@ -246,7 +246,7 @@ def test_a_bug_in_one_file_of_a_batch_is_exit_1(tmp_path, monkeypatch):
     def run(V, F, net, **kwargs):
         raise TypeError("unsupported operand")
 
-    monkeypatch.setattr(importlib.import_module("imdnet.denoise"), "run", run)  # imdnet.denoise is the function
+    monkeypatch.setattr(importlib.import_module("imdnet.pipeline"), "run", run)
     monkeypatch.delenv("IMD_DEBUG", raising=False)
     res = runner.invoke(app, ["denoise", str(src), "-o", str(tmp_path / "out"), "--model", str(model)])
     assert res.exit_code == 1, (res.output, res.stderr)

@@ -57,11 +57,11 @@ def test_imdnet_public_names_are_lazy_and_all_importable():
         import sys
         import imdnet, imdnet.noise, imdnet.shapes
         assert "torch" not in sys.modules, "import imdnet / imdnet.noise / imdnet.shapes imported torch"
-        import imdnet.denoise  # the submodule: the package's attribute of that name stays the function
-        assert callable(imdnet.denoise) and imdnet.denoise.__module__ == "imdnet.denoise", imdnet.denoise
+        import imdnet.pipeline  # the module of the pipeline; imdnet.denoise is its function
+        assert callable(imdnet.denoise) and imdnet.denoise.__module__ == "imdnet.pipeline", imdnet.denoise
         from imdnet import denoise
         assert denoise is imdnet.denoise
-        assert sys.modules["imdnet.denoise"].run  # the submodule itself is where it always was
+        assert sys.modules["imdnet.pipeline"].run
         for name in imdnet.__all__:
             getattr(imdnet, name)
         assert set(imdnet.__all__) == set(imdnet._SOURCES) and set(imdnet.__all__) <= set(dir(imdnet))
@@ -120,7 +120,7 @@ def test_every_stage_names_modules_with_cached_kernels():
     """The table of kernel modules cannot rot: each module exists and holds numba kernels cached on disk."""
     import importlib
 
-    from imdnet.denoise import TRANSFERS
+    from imdnet.pipeline import TRANSFERS
 
     for stage, (modules, seconds) in _kernels.STAGES.items():
         assert seconds > 0
@@ -175,7 +175,7 @@ def test_denoise_prints_the_notice_before_the_pipeline_runs(tmp_path, small_mesh
 
         raise ImdnetError("stopped by the test")  # a refusal of the input: exit 2
 
-    monkeypatch.setattr(importlib.import_module("imdnet.denoise"), "run", stop)
+    monkeypatch.setattr(importlib.import_module("imdnet.pipeline"), "run", stop)
     res = runner.invoke(app, ["denoise", str(small_mesh), "-o", str(tmp_path / "out.ply")])
     assert res.exit_code == 2 and "stopped by the test" in res.stderr
     assert res.stderr.count("compiling geometry kernels") == (1 if cold else 0), res.stderr

@@ -62,7 +62,7 @@ def _mesh_job(job: dict) -> dict:
 
     from imdnet.benchmark import IMDNET_METHODS, bench_mesh
     from imdnet.checkpoint import load_model
-    from imdnet.denoise import load_default_model
+    from imdnet.pipeline import load_default_model
     from sphparam.io import atomic_write_bytes, load_mesh, save_mesh
 
     torch.set_num_threads(job["threads"])
@@ -280,7 +280,7 @@ def bench_command(
                 raise UserError(f"--model {model.parent}: a folder without model.safetensors")
         if split != "all":
             from imdnet.checkpoint import load_model
-            from imdnet.denoise import load_default_model
+            from imdnet.pipeline import load_default_model
 
             _, info = load_model(model) if model else load_default_model()
             names = set(info.get(f"{split}_shapes", []))
@@ -307,7 +307,7 @@ def bench_command(
         render_b = render_noise if render_noise is not None else noise_levels[len(noise_levels) // 2]
         if render_meshes and render_b not in noise_levels:
             raise UserError(f"--render-noise {render_b:g} is not one of --noise {noise}")
-        from imdnet.denoise import DEFAULT_MODEL
+        from imdnet.pipeline import DEFAULT_MODEL
 
         with removing_new_folder(out):  # a run stopped before writing a result leaves no folder
             uses_model = any(m in IMDNET_METHODS for m in chosen)

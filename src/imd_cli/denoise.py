@@ -30,7 +30,7 @@ from ._common import (
 )
 
 CONNECTIVITIES = ("original", "icosphere")
-#: imdnet.denoise.TRANSFERS (kept here so that --help imports no torch; tests/test_cli.py checks they agree)
+#: imdnet.pipeline.TRANSFERS (kept here so that --help imports no torch; tests/test_cli.py checks they agree)
 TRANSFERS = ("guided", "normals", "displacement")
 #: what a failed file of a batch, or a single IN, adds to a topology problem that `imd repair` fixes
 _HINT = REPAIR_HINT.replace("fix: ", "fix: pass --repair, or ")
@@ -96,7 +96,7 @@ def denoise_command(
         import torch
 
         from imdnet.checkpoint import load_model
-        from imdnet.denoise import load_default_model, run
+        from imdnet.pipeline import load_default_model, run
         from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
 
         if workers < 1:
@@ -208,7 +208,7 @@ def denoise_command(
 
 
 def _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> dict:
-    """The keyword arguments of ``imdnet.denoise.run`` for the "guided" options given on the command line."""
+    """The keyword arguments of ``imdnet.pipeline.run`` for the "guided" options given on the command line."""
     given = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("sigma_p", sigma_p),
                                ("normal_iters", normal_iters)) if v is not None}
     if strength != "auto":
@@ -326,7 +326,7 @@ def _batch_job(job: dict) -> dict:
     import torch
 
     from imdnet.checkpoint import load_model
-    from imdnet.denoise import load_default_model, run
+    from imdnet.pipeline import load_default_model, run
     from sphparam.io import load_mesh, save_mesh
 
     t0 = time.perf_counter()

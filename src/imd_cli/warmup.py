@@ -30,8 +30,8 @@ def warmup_command(
             typer.echo("geometry kernels already compiled: nothing to do")
             return
         import icosphere
-        from imdnet.denoise import load_default_model, run
         from imdnet.noise import gaussian_normal_noise
+        from imdnet.pipeline import load_default_model, run
 
         t = time.perf_counter()
         V, F = icosphere.icosphere(3)  # 642 vertices: every kernel of the pipeline runs, quickly

@@ -60,7 +60,7 @@ def test_imdnet_transfers_are_run_with_that_transfer_on_the_same_noisy_copy():
     """"imdnet-normals" is ``run(..., transfer="normals")`` on the benchmark's noisy copy and parametrization;
     "imdnet" is the default (guided) transfer; the icosphere scores are those of the same network output."""
     from imdnet.benchmark import METHODS
-    from imdnet.denoise import run
+    from imdnet.pipeline import run
 
     assert METHODS[:3] == ("imdnet", "imdnet-normals", "imdnet-displacement")
     V, F = blob(1, level=3)

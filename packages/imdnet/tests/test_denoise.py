@@ -7,10 +7,10 @@ import torch
 import icosphere
 import sphparam
 from imdnet.data import PARAMETRIZATION
-from imdnet.denoise import TRANSFERS, denoise, denoise_icosphere, fit_to_normals, run
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
+from imdnet.pipeline import TRANSFERS, denoise, denoise_icosphere, fit_to_normals, run
 from sphparam.remesh import remesh
 
 from .conftest import blob
@@ -202,7 +202,7 @@ def test_denoise_takes_a_trimesh_and_returns_one(tiny_model_file):
 
 def test_model_is_a_path_or_a_loaded_model(tiny_model_file):
     """`imdnet.denoise(V, F, model="path")` (str or Path) is the same as the model loaded first."""
-    from imdnet.denoise import from_pretrained
+    from imdnet.pipeline import from_pretrained
 
     V, F = blob(2)
     loaded = from_pretrained(tiny_model_file)
@@ -214,7 +214,7 @@ def test_model_is_a_path_or_a_loaded_model(tiny_model_file):
 
 
 def test_from_pretrained_carries_its_metadata(tiny_model_file):
-    from imdnet.denoise import DEFAULT_MODEL, from_pretrained, load_default_model
+    from imdnet.pipeline import DEFAULT_MODEL, from_pretrained, load_default_model
 
     model = from_pretrained(tiny_model_file)
     assert isinstance(model, IMDNet) and not model.training
@@ -237,7 +237,7 @@ def test_from_pretrained_carries_its_metadata(tiny_model_file):
     (lambda V, F, m: run(V, F, m).to_trimesh("dual"), ValueError, "connectivity must be"),
 ])
 def test_api_input_checks(tiny_model_file, call, error, match):
-    from imdnet.denoise import from_pretrained
+    from imdnet.pipeline import from_pretrained
 
     V, F = blob(0)
     with pytest.raises(error, match=match):
@@ -264,7 +264,7 @@ def test_the_spherical_map_is_the_one_the_model_was_trained_with(tiny_model_file
     """`run` parametrizes with the map in the model file's metadata (`imdnet.training.train` records it), and with
     the Dirichlet map for a model that records none (the shipped default, the tiny model here)."""
     from imdnet.checkpoint import load_model, save_model
-    from imdnet.denoise import from_pretrained
+    from imdnet.pipeline import from_pretrained
 
     other = tmp_path / "authalic.safetensors"
     save_model(other, IMDNet(r=2, widths=(2, 2)), {"parametrization": "authalic"})
@@ -278,7 +278,7 @@ def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, maps_u
     """`run(V, F, model, r=...)` with a loaded model re-instantiates its weights at that level; the copy keeps the
     model's `.info` (so its recorded spherical map is still used) and `.source`, and names the level trained at."""
     from imdnet.checkpoint import save_model
-    from imdnet.denoise import _model, from_pretrained
+    from imdnet.pipeline import _model, from_pretrained
 
     path = tmp_path / "authalic.safetensors"
     save_model(path, IMDNet(r=2, widths=(2, 2)), {"parametrization": "authalic"})

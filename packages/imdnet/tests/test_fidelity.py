@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import icosphere
-from imdnet.denoise import run
 from imdnet.fidelity import FACE_FACTOR, NOISE_FACTOR, THIN_FRACTION, fidelity
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
+from imdnet.pipeline import run
 
 
 def _turned_over_loop(V, V_out, F):

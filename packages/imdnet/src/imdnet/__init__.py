@@ -1,7 +1,7 @@
 """IMD-Net: icosahedral mesh denoising (model, losses, noise, metrics, data, training, inference).
 
-The public names below are imported on first use (``imdnet.denoise`` imports torch, ``imdnet.noise`` only
-numpy), so ``import imdnet.noise`` or ``import imdnet.shapes`` does not pay for torch.
+The public names below are imported on first use (``imdnet.denoise``, from :mod:`imdnet.pipeline`, imports
+torch, ``imdnet.noise`` only numpy), so ``import imdnet.noise`` or ``import imdnet.shapes`` does not pay for torch.
 
 Examples
 --------
@@ -13,19 +13,17 @@ Examples
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
 #: public name -> the submodule that defines it
 _SOURCES = {
-    "DEFAULT_MODEL": "imdnet.denoise",
-    "denoise": "imdnet.denoise",
-    "denoise_icosphere": "imdnet.denoise",
-    "from_pretrained": "imdnet.denoise",
-    "load_default_model": "imdnet.denoise",
+    "DEFAULT_MODEL": "imdnet.pipeline",
+    "denoise": "imdnet.pipeline",
+    "denoise_icosphere": "imdnet.pipeline",
+    "from_pretrained": "imdnet.pipeline",
+    "load_default_model": "imdnet.pipeline",
     "curvature_loss": "imdnet.losses",
     "edge_mean_curvature": "imdnet.losses",
     "edge_topology": "imdnet.losses",
@@ -73,12 +71,12 @@ __all__ = [
 ]  # the keys of _SOURCES (tests/test_startup.py checks)
 
 if TYPE_CHECKING:  # what type checkers and IDEs see: the names as eager imports
-    from imdnet.denoise import DEFAULT_MODEL, denoise, denoise_icosphere, from_pretrained, load_default_model
     from imdnet.errors import ImdnetError, InternalError, ModelFileError, ShapeBuildError, StaleRunError, TrainingError
     from imdnet.losses import curvature_loss, edge_mean_curvature, edge_topology, position_loss, total_loss
     from imdnet.metrics import angular_error, distance_error
     from imdnet.models import IMDNet
     from imdnet.noise import NOISE_LEVELS, gaussian_normal_noise, impulsive_noise, tangential_noise
+    from imdnet.pipeline import DEFAULT_MODEL, denoise, denoise_icosphere, from_pretrained, load_default_model
 
 
 def __getattr__(name: str):
@@ -93,16 +91,3 @@ def __getattr__(name: str):
 
 def __dir__():
     return sorted(set(globals()) | set(_SOURCES))
-
-
-class _Package(types.ModuleType):
-    """``imdnet`` itself: the function ``imdnet.denoise`` keeps its name when the submodule ``imdnet.denoise``
-    is imported (the import system would bind the submodule to the package's attribute of the same name)."""
-
-    def __setattr__(self, name, value):
-        if isinstance(value, types.ModuleType) and _SOURCES.get(name) == f"{__name__}.{name}":
-            return  # the submodule stays in sys.modules; the attribute is the public function (see __getattr__)
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

@@ -9,7 +9,7 @@ For a clean mesh and a noise level b the noisy copy is made once (Gaussian noise
 - on the **remeshing** (the paper's protocol): its output pushed through the *same* remesh operator as the
   noisy input (the network's icosphere output for IMD-Net), against the clean mesh pushed through it too.
 
-IMD-Net is scored once per transfer back to the original connectivity (:data:`imdnet.denoise.TRANSFERS`):
+IMD-Net is scored once per transfer back to the original connectivity (:data:`imdnet.pipeline.TRANSFERS`):
 ``"imdnet"`` is ``imd denoise``'s default (the guided transfer), ``"imdnet-normals"`` and
 ``"imdnet-displacement"`` the other two. All of them share the noisy copy's parametrization; their *ico*
 scores are those of the same network output (they differ only in the original connectivity), and their
@@ -31,7 +31,7 @@ from imdnet.errors import ImdnetError
 
 __all__ = ["METHODS", "IMDNET_METHODS", "CellResult", "bench_mesh", "noisy_copy", "summarize"]
 
-#: The IMD-Net methods and the transfer of :func:`imdnet.denoise.run` each uses: ``"imdnet"`` is
+#: The IMD-Net methods and the transfer of :func:`imdnet.pipeline.run` each uses: ``"imdnet"`` is
 #: ``imd denoise``'s default (the guided transfer).
 IMDNET_METHODS = {"imdnet": "guided", "imdnet-normals": "normals", "imdnet-displacement": "displacement"}
 
@@ -173,7 +173,7 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
     V = _normalised(V)
     if any(m in IMDNET_METHODS for m in methods) or r is None:
         if model is None:
-            from imdnet.denoise import load_default_model
+            from imdnet.pipeline import load_default_model
 
             model, _ = load_default_model()
         r = model.r if r is None else int(r)
@@ -202,7 +202,7 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
             if method == "noisy":
                 out, ico = noisy, rm.vertices
             elif method in IMDNET_METHODS:
-                from imdnet.denoise import run
+                from imdnet.pipeline import run
 
                 res = run(noisy, F, model, r=r, seed=seed, parametrization=S, transfer=IMDNET_METHODS[method])
                 out, ico = res.vertices, res.icosphere_vertices

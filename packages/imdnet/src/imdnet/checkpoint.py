@@ -95,7 +95,7 @@ def model_parametrization(model) -> str:
     Parameters
     ----------
     model : IMDNet or dict
-        A model (its ``.info``, set by :func:`imdnet.denoise.from_pretrained`; none: ``{}``) or such a dict.
+        A model (its ``.info``, set by :func:`imdnet.pipeline.from_pretrained`; none: ``{}``) or such a dict.
 
     Examples
     --------

@@ -1,7 +1,7 @@
 r"""Network-guided normal filtering: the denoised mesh made at the user's own resolution, steered by the network.
 
 The network sees the mesh resampled on the icosphere; its normal field has the icosphere's resolution. The
-``"guided"`` transfer of :func:`imdnet.denoise.run` therefore does not copy that field onto the user's mesh: it
+``"guided"`` transfer of :func:`imdnet.pipeline.run` therefore does not copy that field onto the user's mesh: it
 filters the user's *own* face normals, and the network only decides which neighbours belong to the same smooth
 piece (a joint range term on its field, beside the bilateral term on the current normals) and referees the
 result (:func:`refereed_filter`). How strongly to filter follows from the noise measured on the input itself

@@ -299,7 +299,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     ----------
     cfg : TrainConfig
         Checked when it was made. The spherical map of the dataset's shapes is recorded in every model file
-        written (``info["parametrization"]``, what :func:`imdnet.denoise.run` parametrizes its input with).
+        written (``info["parametrization"]``, what :func:`imdnet.pipeline.run` parametrizes its input with).
     resume : bool
         Continue from ``cfg.out/last`` if it exists.
     progress : callable, optional

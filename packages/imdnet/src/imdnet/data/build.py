@@ -19,7 +19,7 @@ __all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FO
 FORMAT = "imdnet-shape-1"
 
 #: The spherical parametrization new datasets are built with (recorded in every stored shape, then in the model
-#: files trained on them, and used by :func:`imdnet.denoise.run` for that model): the plain symmetric-Dirichlet
+#: files trained on them, and used by :func:`imdnet.pipeline.run` for that model): the plain symmetric-Dirichlet
 #: map. ``sphparam``'s default ``"isometric"`` map weights its stretch by the surface curvature, which on a
 #: *noisy* input follows the noise (docs/experiments.md); it is the better choice for remeshing clean meshes
 #: (``imd remesh``), this one for denoising.

@@ -224,7 +224,7 @@ class DenoiseResult:
         Examples
         --------
         >>> import icosphere
-        >>> from imdnet.denoise import run
+        >>> from imdnet.pipeline import run
         >>> V, F = icosphere.icosphere(3)
         >>> res = run(V * 1.5, F, r=4)
         >>> res.to_trimesh().vertices.shape, res.to_trimesh("icosphere").faces.shape
@@ -534,7 +534,7 @@ def denoise(V, F=None, model=None, **kwargs):
     Examples
     --------
     >>> import icosphere, trimesh
-    >>> from imdnet.denoise import denoise      # also imdnet.denoise
+    >>> from imdnet.pipeline import denoise      # also imdnet.denoise
     >>> V, F = icosphere.icosphere(3)
     >>> denoise(V * 2.0, F, r=4).shape
     (642, 3)
