@@ -72,7 +72,7 @@ class TrainConfig:
     amp: bool = False
     max_steps_per_epoch: int = 0  # 0: the whole epoch
     # Adam is invariant to a constant loss factor except through its ε (1e-8): on bbox-normalised meshes the
-    # losses are ~1e-4 and most gradients fall below ε (measured: median 8e-9), which stalls training. The
+    # losses are ~1e-4 and most gradients fall below ε, which stalls training. The
     # loss is multiplied by this factor for the backward pass only; every reported loss is unscaled.
     loss_scale: float = 1e4
     # "none": the batch mean of L_tot (paper); "relative": each sample's L_tot divided by that of its noisy input

@@ -71,8 +71,8 @@ def parametrize(
       stretch ``‖J⁻¹‖²`` of the sphere-to-surface map (Praun–Hoppe's L2 stretch, which bounds how far
       apart a uniform sphere sampling lands on the surface), weighted by the surface's curvature
       ``w = clip(κ / mean κ, 0.1, 10)`` (``κ = sqrt(κ1² + κ2²)``), so curved parts get more sphere area
-      than flat ones — the error of a linear resampling is ``~ h² κ``. At r=6 it lowers the median remesh
-      Hausdorff distance of the Dirichlet map on the shared meshes by 45 % (``bench/bench_remesh.py``);
+      than flat ones — the error of a linear resampling is ``~ h² κ``, so a remeshing through this map is
+      closer to the surface than one through the Dirichlet map (``bench/bench_remesh.py`` measures it);
     - ``"authalic"``: a symmetric area term plus 0.1 × the Dirichlet energy.
 
     If an insertion gets stuck (never seen on the test meshes), the whole hierarchy is redone once

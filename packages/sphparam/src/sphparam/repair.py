@@ -4,7 +4,7 @@ Two paths (``mode``): ``"holes"`` fills the holes of an otherwise clean open gen
 vertex of the input (:func:`sphparam.holes.fill_holes`); ``"voxel"`` rebuilds anything that encloses a volume;
 ``"auto"`` (the default) takes the holes path when it applies and the voxel path otherwise.
 
-The voxel pipeline (sphparam-notes §9.2, "simple-point region growing"):
+The voxel pipeline ("simple-point region growing"):
 
 1. generalised winding number of the input at the centres of a voxel grid (robust to holes, soups,
    inverted or duplicated faces): a voxel is inside when ``|w| > 0.5``;
