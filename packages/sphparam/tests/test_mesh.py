@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sphparam import mesh
+from sphparam import SphparamError, mesh
 from sphparam.testing import igl_icosphere, star
 
 
@@ -81,4 +81,8 @@ def test_checks():
         mesh.per_face_normals(V, F - 1)
     with pytest.raises(ValueError, match="kind must be 'edge' or 'vertex'"):
         mesh.face_adjacency(F, len(V), "corner")
+    # shapes libigl would crash on (a flat index list) or misread (quads, 2-D points): refused, in the family
+    for bad_V, bad_F in ((V, F.ravel()), (V, np.hstack([F, F[:, :1]])), (V[:, :2], F)):
+        with pytest.raises(SphparamError, match=r"V must be \(n, 3\) and F \(m, 3\)"):
+            mesh.per_face_normals(bad_V, bad_F)
     assert mesh.per_face_normals(V, F[:0]).shape == (0, 3)

@@ -13,6 +13,8 @@ import numba as nb
 import numpy as np
 from scipy import sparse
 
+from .errors import SphparamError
+
 __all__ = [
     "face_cross",
     "per_face_normals",
@@ -73,7 +75,8 @@ def per_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     Raises
     ------
     ValueError
-        If ``F`` indexes outside ``0..n-1`` (checked here: libigl would crash the process).
+        :class:`~sphparam.SphparamError`: if ``V`` or ``F`` is not of shape ``(·, 3)`` or ``F`` indexes outside
+        ``0..n-1`` (checked here: libigl would crash the process or return nonsense).
 
     Notes
     -----
@@ -87,10 +90,12 @@ def per_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+        raise SphparamError(f"V must be (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
     if len(F) == 0:
         return np.zeros((0, 3))
     if F.min() < 0 or F.max() >= len(V):
-        raise ValueError(f"F must index vertices 0..{len(V) - 1}, got indices {F.min()}..{F.max()}")
+        raise SphparamError(f"F must index vertices 0..{len(V) - 1}, got indices {F.min()}..{F.max()}")
     return np.ascontiguousarray(igl.per_face_normals(V, F, np.zeros(3)))
 
 
@@ -284,7 +289,7 @@ def face_adjacency(F: np.ndarray, n_vertices: int, kind: str = "edge") -> sparse
     (3, 11, 12)
     """
     if kind not in ("edge", "vertex"):
-        raise ValueError(f"kind must be 'edge' or 'vertex', got {kind!r}")
+        raise SphparamError(f"kind must be 'edge' or 'vertex', got {kind!r}")
     m = F.shape[0]
     M = sparse.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), F.ravel())), shape=(m, n_vertices))
     M.sum_duplicates()
