@@ -86,6 +86,9 @@ grep -q "imdnet\[synth\]" "$work/err" || fail "imd dataset synth without manifol
 run_capture "$imd" denoise "$work/missing.ply" -o "$work/out.ply" --render "$work/out.png"
 [ "$rc" -eq 2 ] || fail "imd denoise --render without pyvista / matplotlib: exit $rc, expected 2"
 grep -q "imd-cli\[render\]" "$work/err" || fail "imd denoise --render without them does not name imd-cli[render]"
+run_capture "$imd" dataset build "$work" -o "$work/ds" --executor dask
+[ "$rc" -eq 2 ] || fail "imd dataset build --executor dask without dask: exit $rc, expected 2"
+grep -q "imdnet\[cluster\]" "$work/err" || fail "imd dataset build --executor dask without dask does not name imdnet[cluster]"
 
 step "pip install ./packages/imdnet[synth]; the example"
 pip_install "./packages/imdnet[synth]"

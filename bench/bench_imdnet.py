@@ -2,7 +2,7 @@
 
 Tables printed:
   1. training step (forward + backward + Adam) time and peak RSS at r=5 and r=6, batch 8, paper widths;
-  2. `imdnet.pipeline.run` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
+  2. `imdnet.pipeline.denoise_mesh` on a ~15k-vertex shared mesh at the default model's r, at the level it was trained
      at and at r=6 (each once), and on a noisy procedural CAD part (`cad_shape(1001)`, ~15k vertices, b = 0.1
      and 0.5: the guided transfer's two slow cases, the crease rule to its iteration cap and with patch
      guidance) at the model's r: time and peak RSS per stage, and the normal filter's own time (targets on the
@@ -54,14 +54,14 @@ def train_step(r: int, batch: int) -> None:
 
 
 def denoise_run(mesh: str, r: int | None) -> None:
-    from imdnet.pipeline import load_default_model, run
+    from imdnet.pipeline import denoise_mesh, load_default_model
     from sphparam.io import load_mesh
 
     V, F = load_mesh(mesh)
     rss = {}
     model, _ = load_default_model("cpu", r)
     t = time.perf_counter()
-    res = run(V, F, model, progress=lambda stage, frac: rss.__setitem__(stage.split(" ")[0], _rss_mb()))
+    res = denoise_mesh(V, F, model, progress=lambda stage, frac: rss.__setitem__(stage.split(" ")[0], _rss_mb()))
     total = time.perf_counter() - t
     parts = " ".join(f"{k} {v:.2f}s" + (f"/{rss[k]:.0f}MB" if k in rss else "") for k, v in res.seconds.items())
     filt = f"{res.filter['seconds']:.2f}" if res.filter else "-"

@@ -74,7 +74,7 @@ def speed_only():
 
 
 def oracle(limit, samples):
-    from imdnet.shapes.remesh import isotropic_remesh
+    from imdnet.shapes.isotropic import isotropic_remesh
 
     rm6 = Remesher(6)
     print("## r=6 remesh vs a uniform (isotropic) remesh with the same vertex budget, Hausdorff/bbox")

@@ -16,8 +16,8 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshe
 
 def noisy_map(name: str, noisy: np.ndarray, F: np.ndarray, b: float, seed: int, cache: Path | None,
               method: str = PARAMETRIZATION) -> np.ndarray:
-    """The map `imdnet.pipeline.run` computes for ``noisy`` with a model trained on ``method`` maps (bbox-normalised,
-    seed 0; ``imdnet.checkpoint.model_parametrization(model)`` gives a model's).
+    """The map `imdnet.pipeline.denoise_mesh` computes for ``noisy`` with a model trained on ``method`` maps
+    (bbox-normalised, seed 0; ``imdnet.checkpoint.model_parametrization(model)`` gives a model's).
 
     Cached as ``cache/{name}_b{b}_seed{seed}_{method}.npy`` when ``cache`` is given (the noisy copy is
     determined by the mesh, b and the noise seed).

@@ -4,7 +4,7 @@ Only shapes that no evaluation uses: the default model's training shared meshes 
 bumpy_cube; procedural CAD parts `cad_shape(2001..)` (`experiments/eval_guided.py` scores seeds 1001..); and, with
 --real-cad DIR (a folder made by `imd dataset cad`), the real CAD parts of `CALIBRATION_PARTS`, all on the
 *training* side of its split. For every shape and noise level b (the noise of `imd bench`) the noisy copy goes
-through the network once (`imdnet.pipeline.run`, its spherical map cached with --cache); then
+through the network once (`imdnet.pipeline.denoise_mesh`, its spherical map cached with --cache); then
 `imdnet.guided.guided_filter` runs with the network's face guidance for
   crease family: constant widths on the normals (`SIGMA_N`, decay 1) and on the guidance (`SIGMA_G`), 1 or 2
                  rounds, each round stopped after each count of `ITERS`;
@@ -53,7 +53,7 @@ from imdnet.guided import (
     strength,
 )
 from imdnet.metrics import angular_error
-from imdnet.pipeline import run
+from imdnet.pipeline import denoise_mesh
 from imdnet.shapes import cad_shape
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
@@ -205,7 +205,7 @@ def main():
         V = normalised(V)
         for b in todo:
             noisy = noisy_copy(V, F, b, 0, name)
-            res = run(noisy, F, parametrization=noisy_map(name, noisy, F, b, 0, cache), refine=0)
+            res = denoise_mesh(noisy, F, parametrization=noisy_map(name, noisy, F, b, 0, cache), refine=0)
             G = face_guidance(res.parametrization, F, res.r, per_vertex_normals(res.icosphere_vertices,
                                                                             res.icosphere_faces))
             cell = records(noisy, F, V, G, estimate_noise(noisy, F))

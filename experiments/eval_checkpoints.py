@@ -8,7 +8,8 @@ validation parts of `imd dataset cad`'s `split.json`), at every noise level b (t
               (`DenoiseResult.surface_normals_of`; "field noisy": the noisy remeshing's, what the network got);
   aliasing    the same measure for the *clean* mesh pushed through the same remesh operator: the floor of the
               field at this level (what the icosphere cannot represent of the surface);
-  imd E_θ     `imdnet.pipeline.run` with its defaults (guided transfer) in the user's connectivity, and its E_D.
+  imd E_θ     `imdnet.pipeline.denoise_mesh` with its defaults (guided transfer) in the user's connectivity, and
+              its E_D.
 The spherical maps of the noisy copies are shared by every model (cached with --cache), so only the network and
 the transfer run per model. Prints the mean per (model, group, b), then one line per model with the mean over
 groups and levels of each measure's ratio to the first model's (below 1: better than the first).
@@ -33,7 +34,7 @@ from experiments.eval_guided import normalised, shapes
 from imdnet.benchmark import noisy_copy
 from imdnet.checkpoint import model_parametrization
 from imdnet.metrics import angular_error, distance_error
-from imdnet.pipeline import from_pretrained, run
+from imdnet.pipeline import denoise_mesh, from_pretrained
 from sphparam import validate_mesh
 
 
@@ -86,7 +87,7 @@ def main():
             continue
         mine = []
         for group, name, b, V, F, noisy, S in cases:
-            res = run(noisy, F, model, parametrization=S)
+            res = denoise_mesh(noisy, F, model, parametrization=S)
             gt = res.surface_normals_of(V)
             mine.append({"model": path, "group": group, "b": b, "mesh": name,
                          "field_noisy": surface_angle(res.remeshed, res.icosphere_faces, gt),

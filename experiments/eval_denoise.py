@@ -2,7 +2,7 @@
 
 For every validation shape of the model (its `val_shapes`, else every shared mesh up to --max-vertices) and every
 noise level b (Gaussian along normals, σ = b · mean edge length, fixed seed), the noisy copy is denoised with
-`imdnet.pipeline.run` and compared with the clean mesh:
+`imdnet.pipeline.denoise_mesh` and compared with the clean mesh:
   original connectivity: E_θ / E_D of the denoised user vertices vs the clean vertices;
   icosphere: E_θ of the network output vs the clean mesh pushed through the same remesh operator
   (the paper's protocol), against the noisy remeshing's;
@@ -33,7 +33,7 @@ from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.metrics import angular_error, distance_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
-from imdnet.pipeline import DEFAULT_MODEL, DEFAULT_REFINE, run
+from imdnet.pipeline import DEFAULT_MODEL, DEFAULT_REFINE, denoise_mesh
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
 
@@ -46,7 +46,7 @@ def main():
     ap.add_argument("--shapes", default="", help="comma-separated mesh names (default: the model's val_shapes)")
     ap.add_argument("-r", type=int, default=None, help="icosphere level to run the model at (default: its own)")
     ap.add_argument("--max-vertices", type=int, default=60_000)
-    ap.add_argument("--transfer", default="normals", help="imdnet.pipeline.run's transfer")
+    ap.add_argument("--transfer", default="normals", help="imdnet.pipeline.denoise_mesh's transfer")
     ap.add_argument("--refine", type=int, default=None, help="its vertex-update iterations (default: its default)")
     ap.add_argument("--cache", default="", help="folder for the noisy copies' spherical maps")
     args = ap.parse_args()
@@ -74,13 +74,13 @@ def main():
             S = noisy_map(e["name"], noisy, F, b, args.seed + k, cache, model_parametrization(model)) \
                 if cache else None
             t = time.perf_counter()
-            res = run(noisy, F, model, r=args.r, transfer=args.transfer, refine=refine, parametrization=S)
+            res = denoise_mesh(noisy, F, model, r=args.r, transfer=args.transfer, refine=refine, parametrization=S)
             seconds = time.perf_counter() - t
             gt_ico = res.icosphere_of(V)
             gt_n = res.surface_normals_of(V)
             IF = res.icosphere_faces
-            clean_in = run(V, F, model, r=args.r, refine=0, parametrization=res.parametrization)
-            control = run(noisy, F, identity, transfer=args.transfer, refine=refine,
+            clean_in = denoise_mesh(V, F, model, r=args.r, refine=0, parametrization=res.parametrization)
+            control = denoise_mesh(noisy, F, identity, transfer=args.transfer, refine=refine,
                           parametrization=S if S is not None else res.parametrization).vertices
             row = (e["name"], len(V), b, angular_error(noisy, V, F), angular_error(res.vertices, V, F),
                    distance_error(noisy, V), distance_error(res.vertices, V),

@@ -7,7 +7,7 @@ validation parts of the real CAD parts that `imd dataset cad` prepared in DIR (i
 level b (Gaussian along the normals, σ = b · mean edge length, the noise of `imd bench`:
 `imdnet.benchmark.noisy_copy`, seed 0), compare
   noisy       the input;
-  imd         `imdnet.pipeline.run` with its defaults (the "guided" transfer, strength measured on the input);
+  imd         `imdnet.pipeline.denoise_mesh` with its defaults (the "guided" transfer, strength measured on the input);
   normals     the previous default transfer ("normals", 3 iterations), same network pass;
   bnf, gnf    the project's bilateral and guided normal filters with their published defaults;
 scored against the clean mesh: E_θ (mean face-normal angle, degrees), E_D (mean vertex distance) and the
@@ -35,7 +35,7 @@ from imdnet.baselines import bilateral_normal_filter, guided_normal_filter
 from imdnet.benchmark import noisy_copy
 from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.metrics import angular_error, distance_error
-from imdnet.pipeline import DEFAULT_MODEL, run
+from imdnet.pipeline import DEFAULT_MODEL, denoise_mesh
 from imdnet.shapes import cad_shape
 from sphparam import hausdorff, validate_mesh
 from sphparam.io import load_mesh, save_mesh
@@ -111,10 +111,10 @@ def main():
             noisy = noisy_copy(V, F, b, 0, name)
             S = noisy_map(name, noisy, F, b, 0, cache, method)
             t = time.perf_counter()
-            res = run(noisy, F, model, parametrization=S)
+            res = denoise_mesh(noisy, F, model, parametrization=S)
             seconds = time.perf_counter() - t
             out = {"noisy": noisy, "imd": res.vertices,
-                   "normals": run(noisy, F, model, transfer="normals", parametrization=S).vertices,
+                   "normals": denoise_mesh(noisy, F, model, transfer="normals", parametrization=S).vertices,
                    "bnf": bilateral_normal_filter(noisy, F), "gnf": guided_normal_filter(noisy, F)}
             et = {m: float(angular_error(X, V, F)) for m, X in out.items()}
             ed = {m: float(distance_error(X, V)) for m, X in out.items()}

@@ -24,7 +24,7 @@ from experiments._shared import SHARED, angles, noisy_map
 from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.metrics import angular_error
 from imdnet.noise import gaussian_normal_noise
-from imdnet.pipeline import DEFAULT_MODEL, run
+from imdnet.pipeline import DEFAULT_MODEL, denoise_mesh
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
 from sphparam.mesh import face_adjacency, per_face_normals
@@ -69,7 +69,7 @@ def main():
             k = levels.index(b)
             noisy = gaussian_normal_noise(V, F, b, seed=k)
             S = noisy_map(name, noisy, F, b, k, cache, model_parametrization(model)) if cache else None
-            res = run(noisy, F, model, r=args.r, parametrization=S)
+            res = denoise_mesh(noisy, F, model, r=args.r, parametrization=S)
             IF, X0, X = res.icosphere_faces, res.remeshed, res.icosphere_vertices
             gt = res.icosphere_of(V)
             ref = per_face_normals(gt, IF)

@@ -5,7 +5,7 @@ Chooses `imdnet.pipeline.DEFAULT_REFINE["normals"]` on meshes that are neither t
 new shapes, which favours following it further): give mesh files or folders (e.g. fresh procedural shapes,
 `imd dataset synth 20 -o DIR --seed 7`), else the model's training shared meshes are used. For every mesh and noise
 level b (Gaussian along normals, σ = b · mean edge length, noise seed = level index), the noisy copy is
-parametrized once (cached with --cache) and denoised with `imdnet.pipeline.run` for each transfer:
+parametrized once (cached with --cache) and denoised with `imdnet.pipeline.denoise_mesh` for each transfer:
   normals k   the vertex update from the noisy positions towards the network's normal field, k iterations;
   displ. 10   the cell displacements, then 10 iterations on multi-vertex cells (the previous default);
   no net k    the "normals" transfer with the identity instead of the network (the normals of the noisy
@@ -31,7 +31,7 @@ from imdnet.data.build import find_meshes
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
-from imdnet.pipeline import DEFAULT_MODEL, run
+from imdnet.pipeline import DEFAULT_MODEL, denoise_mesh
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
 
@@ -81,8 +81,8 @@ def main():
         for k, b in enumerate(levels):
             noisy = gaussian_normal_noise(V, F, b, seed=k)
             S = noisy_map(name, noisy, F, b, k, cache, model_parametrization(model))
-            errs = [angular_error(run(noisy, F, net, r=r, transfer=tr, refine=it, parametrization=S).vertices, V, F)
-                    for _, net, tr, it in methods]
+            errs = [angular_error(denoise_mesh(noisy, F, net, r=r, transfer=tr, refine=it, parametrization=S).vertices,
+                                  V, F) for _, net, tr, it in methods]
             rows.append((b, angular_error(noisy, V, F), errs))
             print(f"| {name} | {b:g} | {rows[-1][1]:.2f} | " + " | ".join(f"{x:.2f}" for x in errs) + " |",
                   flush=True)

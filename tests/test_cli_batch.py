@@ -64,6 +64,21 @@ def test_a_folder_and_a_glob_with_workers(batch, tmp_path):
         assert (tmp_path / "g" / name).read_bytes() == (tmp_path / "f" / name).read_bytes()
 
 
+def test_a_batch_on_a_dask_cluster_writes_the_same_files(batch, tmp_path):
+    """`--executor dask` (a local cluster of one worker here): the same files, the same table and exit code."""
+    pytest.importorskip("dask.distributed")
+    src, model = batch
+    args = [str(src / "a.ply"), str(src / "b.ply"), str(src / "bad.obj"), "--model", str(model)]
+    local = runner.invoke(app, ["denoise", *args, "-o", str(tmp_path / "local")])
+    res = runner.invoke(app, ["denoise", *args, "-o", str(tmp_path / "dask"), "--executor", "dask", "--workers", "1"])
+    assert res.exit_code == local.exit_code == 2, (res.output, res.stderr)
+    assert _files(tmp_path / "dask") == _files(tmp_path / "local") == ["a.ply", "b.ply"]
+    for name in ("a.ply", "b.ply"):
+        assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
+    assert res.stderr.strip().splitlines()[-1] == local.stderr.strip().splitlines()[-1]  # bad.obj: the same reason
+    assert "2 denoised, 1 failed" in res.stdout
+
+
 def test_a_single_file_is_the_command_of_before(batch, tmp_path):
     """`IN -o OUT.ply` writes that file and prints its one summary line (no table); into a folder, a batch of one."""
     src, model = batch
@@ -82,6 +97,9 @@ def test_a_single_file_is_the_command_of_before(batch, tmp_path):
     (["{src}/a.ply", "{src}/b.ply", "-o", "{src}"], "holds the input"),
     (["{src}/a.ply", "{other}/a.ply", "-o", "{tmp}/o"], "would both be written"),
     (["{src}/a.ply", "{src}/b.ply", "-o", "{tmp}/o", "--workers", "0"], "--workers must be >= 1"),
+    (["{src}/a.ply", "{src}/b.ply", "-o", "{tmp}/o", "--scheduler", "tcp://127.0.0.1:8786"],
+     "--scheduler needs --executor dask"),
+    (["{src}/a.ply", "-o", "{tmp}/o.ply", "--executor", "dask"], "--executor and --scheduler run a batch"),
 ])
 def test_a_bad_batch_is_refused_before_any_work(batch, tmp_path, args, message):
     src, model = batch

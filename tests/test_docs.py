@@ -134,3 +134,88 @@ def test_readme_quick_start_reproduces(tmp_path):
     want = re.search(r"E_θ [\d.]+° → [\d.]+°", expected).group(0)
     assert want in flat, f"README says {want!r}; the command printed: {flat[-300:]}"
     assert (tmp_path / "clean.ply").exists()
+
+
+# ---- the package READMEs list their public API (issue 19): every name of __all__, and no name that is gone ----
+
+PACKAGES = ("icosphere", "sphparam", "icoconv", "imdnet")
+
+
+def _public_api(package: str) -> str:
+    """The "## Public API" section of a package's README (up to the next "## " heading)."""
+    text = (ROOT / "packages" / package / "README.md").read_text(encoding="utf-8")
+    match = re.search(r"^## Public API\n(.*?)(?=^## |\Z)", text, flags=re.M | re.S)
+    assert match, f"packages/{package}/README.md has no '## Public API' section"
+    return match.group(1)
+
+
+def _lists(section: str, name: str) -> bool:
+    """Whether ``name`` starts a code span of ``section`` (`name`, `name(...)`, `name.attr`)."""
+    return re.search(r"`" + re.escape(name) + r"(?![\w])", section) is not None
+
+
+def _first_column_names(section: str) -> list[list[str]]:
+    """Per table row: the dotted names that start the code spans of its first column (``\\|`` is not a cell break)."""
+    rows = []
+    for line in section.splitlines():
+        cells = re.split(r"(?<!\\)\|", line)
+        if len(cells) < 3 or set(cells[1].strip()) <= set("-"):
+            continue
+        rows.append(re.findall(r"`([A-Za-z_][\w.]*)", cells[1]))
+    return rows[1:]  # less the header row
+
+
+def _resolve(name: str, context):
+    """The object ``name`` names: a dotted path from the top (``imdnet.pipeline.denoise_mesh``) or an attribute of
+    ``context``, the module the row named last."""
+    import importlib
+
+    if "." not in name:
+        return getattr(context, name)
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        parent, attr = name.rsplit(".", 1)
+        return getattr(importlib.import_module(parent), attr)
+
+
+def test_public_api_matchers():
+    """Negative controls: a longer name is not its prefix, a name only in prose is not listed, a gone name fails."""
+    import types
+
+    section = "| name | does |\n|---|---|\n| `edges_of(r)`, `icosphere(r)` | x; see edges |\n"
+    assert _lists(section, "icosphere") and _lists(section, "edges_of")
+    assert not _lists(section, "edges") and not _lists(section, "edges_o")
+    assert _first_column_names(section) == [["edges_of", "icosphere"]]
+    with pytest.raises(AttributeError):
+        _resolve("run", types.ModuleType("pipeline"))
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_package_readme_lists_every_public_name(package):
+    """Every name of the package's ``__all__`` is in its README's Public API section."""
+    import importlib
+
+    section = _public_api(package)
+    missing = [name for name in importlib.import_module(package).__all__ if not _lists(section, name)]
+    assert not missing, f"packages/{package}/README.md, Public API: add {', '.join(missing)}"
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_package_readme_lists_only_names_that_exist(package):
+    """Every name in the first column of the Public API table exists (a renamed or deleted name fails here)."""
+    import importlib
+    import types
+
+    gone = []
+    for names in _first_column_names(_public_api(package)):
+        context = importlib.import_module(package)
+        for name in names:
+            try:
+                obj = _resolve(name, context)
+            except (AttributeError, ImportError):
+                gone.append(name)
+                continue
+            if "." in name:
+                context = obj if isinstance(obj, types.ModuleType) else importlib.import_module(name.rsplit(".", 1)[0])
+    assert not gone, f"packages/{package}/README.md, Public API: no such name {', '.join(gone)}"

@@ -243,10 +243,10 @@ def test_a_bug_in_one_file_of_a_batch_is_exit_1(tmp_path, monkeypatch):
     model = tmp_path / "tiny.safetensors"
     save_model(model, IMDNet(r=2, widths=(2, 2)))
 
-    def run(V, F, net, **kwargs):
+    def buggy(V, F, net, **kwargs):
         raise TypeError("unsupported operand")
 
-    monkeypatch.setattr(importlib.import_module("imdnet.pipeline"), "run", run)
+    monkeypatch.setattr(importlib.import_module("imdnet.pipeline"), "denoise_mesh", buggy)
     monkeypatch.delenv("IMD_DEBUG", raising=False)
     res = runner.invoke(app, ["denoise", str(src), "-o", str(tmp_path / "out"), "--model", str(model)])
     assert res.exit_code == 1, (res.output, res.stderr)

@@ -55,11 +55,13 @@ def test_extras_hold_the_optional_dependencies():
     imdnet = _project("packages/imdnet")["project"]
     assert "manifold3d" not in {_name(r) for r in imdnet["dependencies"]}
     assert {_name(r) for r in imdnet["optional-dependencies"]["synth"]} == {"manifold3d"}
+    assert "dask" not in {_name(r) for r in imdnet["dependencies"]}
+    assert [r.split(">")[0] for r in imdnet["optional-dependencies"]["cluster"]] == ["dask[distributed]"]
     cli = _project(".")["project"]
     assert not {"pyvista", "matplotlib"} & {_name(r) for r in cli["dependencies"]}
     assert {_name(r) for r in cli["optional-dependencies"]["render"]} == {"pyvista", "matplotlib"}
     dev = (ROOT / "requirements-dev.txt").read_text().split()
-    assert "./packages/imdnet[synth]" in dev and ".[render]" in dev, "requirements-dev.txt installs every extra"
+    assert "./packages/imdnet[synth,cluster]" in dev and ".[render]" in dev, "requirements-dev.txt installs every extra"
 
 
 def test_the_fresh_install_check_installs_in_the_documented_order():

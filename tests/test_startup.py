@@ -61,7 +61,7 @@ def test_imdnet_public_names_are_lazy_and_all_importable():
         assert callable(imdnet.denoise) and imdnet.denoise.__module__ == "imdnet.pipeline", imdnet.denoise
         from imdnet import denoise
         assert denoise is imdnet.denoise
-        assert sys.modules["imdnet.pipeline"].run
+        assert sys.modules["imdnet.pipeline"].denoise_mesh
         for name in imdnet.__all__:
             getattr(imdnet, name)
         assert set(imdnet.__all__) == set(imdnet._SOURCES) and set(imdnet.__all__) <= set(dir(imdnet))
@@ -175,7 +175,7 @@ def test_denoise_prints_the_notice_before_the_pipeline_runs(tmp_path, small_mesh
 
         raise ImdnetError("stopped by the test")  # a refusal of the input: exit 2
 
-    monkeypatch.setattr(importlib.import_module("imdnet.pipeline"), "run", stop)
+    monkeypatch.setattr(importlib.import_module("imdnet.pipeline"), "denoise_mesh", stop)
     res = runner.invoke(app, ["denoise", str(small_mesh), "-o", str(tmp_path / "out.ply")])
     assert res.exit_code == 2 and "stopped by the test" in res.stderr
     assert res.stderr.count("compiling geometry kernels") == (1 if cold else 0), res.stderr

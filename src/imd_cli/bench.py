@@ -42,10 +42,12 @@ _FIELDS = ("mesh", "vertices", "b", "seed", "method", "E_theta", "E_D", "E_theta
 
 
 def _cell_name(mesh: str, b: float, method: str) -> str:
+    """The file name (without suffix) of one cell: mesh, noise level and method."""
     return f"{mesh}__b{float(b)!r}__{method}"  # repr: distinct levels never share a file
 
 
 def _parse_levels(text: str) -> list[float]:
+    """The noise levels of ``--noise`` (comma-separated, distinct, in [0, 10])."""
     try:
         levels = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
@@ -103,6 +105,9 @@ def _mesh_job(job: dict) -> dict:
 
 
 def _read_cells(out: Path, meshes: set, levels: list, methods: list) -> list[dict]:
+    """The cells of ``out/cells`` for these meshes, levels and methods, of the (mesh, b) pairs every method scored."""
+    from imdnet.benchmark import common_cells
+
     rows = []
     for p in sorted((out / "cells").glob("*.json")):
         try:
@@ -111,15 +116,11 @@ def _read_cells(out: Path, meshes: set, levels: list, methods: list) -> list[dic
                 rows.append({k: row[k] for k in _FIELDS})
         except (ValueError, KeyError, TypeError) as e:
             raise UserError(f"{p}: not a cell of imd bench ({type(e).__name__}: {e}); remove it") from None
-    # the table compares methods on the same noisy copies: keep the (mesh, b) pairs scored by every method
-    have: dict = {}
-    for row in rows:
-        have.setdefault((row["mesh"], row["b"]), set()).add(row["method"])
-    complete = {k for k, v in have.items() if v >= set(methods)}
-    return [row for row in rows if (row["mesh"], row["b"]) in complete]
+    return common_cells(rows, methods)  # the table compares methods on the same noisy copies
 
 
 def _write_tables(out: Path, rows: list[dict], command: str) -> str:
+    """Write results.csv, results.md (the mean per method and level) and results.png; returns results.md's text."""
     from imdnet.benchmark import summarize
     from sphparam.io import atomic_write_bytes
 
@@ -189,6 +190,7 @@ def _bar_plot(path: Path, table: list[dict], levels: list, methods: list) -> Non
 
 
 def _render_grid(out: Path, meshes: list, b: float, methods: list) -> str | None:
+    """renders.png: the kept outputs of ``meshes`` at noise level ``b``, one row per mesh (None: nothing kept)."""
     from sphparam.io import load_mesh
 
     from ._render import render_grid
@@ -244,110 +246,40 @@ def bench_command(
 
     console = Console(stderr=True)
     with user_errors():
-        from imdnet.benchmark import IMDNET_METHODS, METHODS
-        from imdnet.data.build import find_meshes
-
-        if not data:
-            raise UserError("give at least one mesh file or folder (DATA...)")
-        paths = find_meshes(data)
-        if not paths:
-            raise UserError(f"no mesh files (OBJ, PLY, STL, OFF) in {', '.join(str(d) for d in data)}")
-        if workers < 1:
-            raise UserError(f"--workers must be >= 1, got {workers}")
-        check_output_folder(out, "--out")
-        if any(out.resolve() == p.resolve().parent for p in paths):
-            raise UserError(f"--out {out} is an input folder: choose a separate output folder")
+        paths = _mesh_files(data, out, workers)
         if ablation is not None:
-            from .bench_ablation import run_ablation
-
-            if steps < 1 or params < 1:
-                raise UserError(f"--steps and --params must be >= 1, got {steps} and {params}")
-            with removing_new_folder(out):
-                out.mkdir(parents=True, exist_ok=True)
-                run_ablation(ablation, paths, out, console, levels=levels, steps=steps, r=ablation_r, seed=seed,
-                             max_vertices=max_vertices, params=params, remesh_r=r)
+            _ablation(ablation, paths, out, console, levels=levels, steps=steps, r=ablation_r, seed=seed,
+                      max_vertices=max_vertices, params=params, remesh_r=r)
             return
         noise_levels = _parse_levels(noise)
-        chosen = [m.strip() for m in methods.split(",") if m.strip()]
-        bad = [m for m in chosen if m not in METHODS]
-        if not chosen or bad:
-            raise UserError(f"--methods: unknown {', '.join(bad) or '(none given)'}; choose from {', '.join(METHODS)}")
-        if model is not None and not model.exists():
-            raise UserError(f"--model {model}: no such file")
-        if model is not None and model.is_dir():
-            model = model / "model.safetensors"  # a run's checkpoint folder, as load_model reads it
-            if not model.is_file():
-                raise UserError(f"--model {model.parent}: a folder without model.safetensors")
+        chosen = _parse_methods(methods)
+        model = _model_file(model)
         if split != "all":
-            from imdnet.checkpoint import load_model
-            from imdnet.pipeline import load_default_model
-
-            _, info = load_model(model) if model else load_default_model()
-            names = set(info.get(f"{split}_shapes", []))
-            if not names:
-                raise UserError(f"the model has no recorded {split} shapes: use --split all")
-            paths = [p for p in paths if p.stem in names]
-            if not paths:
-                raise UserError(f"none of the meshes is among the model's {split} shapes")
-        pre_errors = []
-        if max_vertices:
-            from sphparam.io import MeshIOError, load_mesh
-
-            kept = []
-            for p in paths:
-                try:
-                    if len(load_mesh(p)[0]) <= max_vertices:
-                        kept.append(p)
-                except MeshIOError as e:  # reported with the other failed meshes
-                    pre_errors.append({"mesh": p.stem, "done": 0, "error": f"MeshIOError: {e}"})
-            paths = kept
+            paths = _of_split(paths, model, split)
+        paths, pre_errors = _at_most(paths, max_vertices)
         names = [p.stem for p in paths]
         if len(set(names)) != len(names):
             raise UserError("two meshes share a file name (stem); names identify results")
         render_b = render_noise if render_noise is not None else noise_levels[len(noise_levels) // 2]
         if render_meshes and render_b not in noise_levels:
             raise UserError(f"--render-noise {render_b:g} is not one of --noise {noise}")
+        from imdnet.benchmark import IMDNET_METHODS
         from imdnet.pipeline import DEFAULT_MODEL
 
         with removing_new_folder(out):  # a run stopped before writing a result leaves no folder
             uses_model = any(m in IMDNET_METHODS for m in chosen)
             _check_settings(out, (model or DEFAULT_MODEL) if uses_model or r is None else None, r, seed, paths)
             (out / "meshes").mkdir(exist_ok=True)
-            threads = max(1, (os.cpu_count() or 1) // workers)
             jobs = [{"mesh": p.stem, "path": str(p), "levels": noise_levels, "methods": chosen, "seed": seed,
-                     "model": str(model) if model else None, "r": r, "out": str(out), "threads": threads,
-                     "keep": k < render_meshes, "render_b": render_b} for k, p in enumerate(paths)]
+                     "model": str(model) if model else None, "r": r, "out": str(out),
+                     "threads": max(1, (os.cpu_count() or 1) // workers), "keep": k < render_meshes,
+                     "render_b": render_b} for k, p in enumerate(paths)]
             errors = []
             for res in pre_errors:
                 _report(console, res, errors)
             console.print(f"imd bench: {len(jobs)} meshes × {len(noise_levels)} noise levels × "
                           f"{len(chosen)} methods (+ noisy), {workers} worker(s) → {out}")
-            from ._kernels import DENOISE_STAGES, compile_notice
-
-            compile_notice(console, DENOISE_STAGES["guided"])
-            if workers == 1:
-                results = (_mesh_job(j) for j in jobs)
-                for res in results:
-                    _report(console, res, errors)
-            else:
-                import multiprocessing
-
-                with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=worker_signals) as pool:
-                    futures = {pool.submit(_mesh_job, j): j["mesh"] for j in jobs}
-                    try:
-                        for fut in as_completed(futures):
-                            try:
-                                res = fut.result()
-                            except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
-                                res = {"mesh": futures[fut], "done": 0,
-                                       "error": f"worker crashed: {type(e).__name__}: {e}"}
-                            _report(console, res, errors)
-                    except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
-                        pool.shutdown(wait=False, cancel_futures=True)
-                        for child in multiprocessing.active_children():
-                            child.terminate()  # worker_signals: ends at once, leaving no temporary file
-                        raise
+            _run_jobs(jobs, workers, console, errors)
             rows = _read_cells(out, set(names), noise_levels, ["noisy"] + chosen)
             if not rows:
                 raise UserError(f"no mesh could be benchmarked ({len(errors)} failed; see the lines above)")
@@ -362,15 +294,130 @@ def bench_command(
                 _render_grid(out, names[:render_meshes], render_b, chosen)
             write_json_atomic(out / "bench.json", {"command": command, "meshes": names, "failed": errors})
             typer.echo(text)
-        if errors:  # a partial failure: exit 2, as `imd dataset build`; exit 1 if one failed for a bug
-            bugs = [e for e in errors if e.get("bug")]
-            first = (bugs or errors)[0]
-            line = f"{len(errors)} of {len(jobs) + len(pre_errors)} meshes failed (listed in {out / 'bench.json'}); " \
-                   f"first: {first['mesh']}: {first['error']}"
-            if bugs:
-                typer.echo(f"imd: bug: {line} ({BUG_HINT})", err=True)
-                raise typer.Exit(1)
-            fail(line)
+        if errors:
+            _partial_failure(errors, len(jobs) + len(pre_errors), out)
+
+
+def _mesh_files(data: list[Path] | None, out: Path, workers: int) -> list[Path]:
+    """The mesh files of DATA, after the checks every mode shares (DATA, --workers, --out)."""
+    from imdnet.data.build import find_meshes
+
+    if not data:
+        raise UserError("give at least one mesh file or folder (DATA...)")
+    paths = find_meshes(data)
+    if not paths:
+        raise UserError(f"no mesh files (OBJ, PLY, STL, OFF) in {', '.join(str(d) for d in data)}")
+    if workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    check_output_folder(out, "--out")
+    if any(out.resolve() == p.resolve().parent for p in paths):
+        raise UserError(f"--out {out} is an input folder: choose a separate output folder")
+    return paths
+
+
+def _ablation(ablation: str, paths: list[Path], out: Path, console, *, steps: int, params: int, **options) -> None:
+    """``--ablation``: one of the paper's ablations instead of the method comparison."""
+    from .bench_ablation import run_ablation
+
+    if steps < 1 or params < 1:
+        raise UserError(f"--steps and --params must be >= 1, got {steps} and {params}")
+    with removing_new_folder(out):
+        out.mkdir(parents=True, exist_ok=True)
+        run_ablation(ablation, paths, out, console, steps=steps, params=params, **options)
+
+
+def _parse_methods(text: str) -> list[str]:
+    """The methods of ``--methods`` (comma-separated names of :data:`imdnet.benchmark.METHODS`)."""
+    from imdnet.benchmark import METHODS
+
+    chosen = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in chosen if m not in METHODS]
+    if not chosen or bad:
+        raise UserError(f"--methods: unknown {', '.join(bad) or '(none given)'}; choose from {', '.join(METHODS)}")
+    return chosen
+
+
+def _model_file(model: Path | None) -> Path | None:
+    """``--model`` checked: a model file, or a run's folder (its ``model.safetensors``); None: the default model."""
+    if model is not None and not model.exists():
+        raise UserError(f"--model {model}: no such file")
+    if model is not None and model.is_dir():
+        model = model / "model.safetensors"  # a run's checkpoint folder, as load_model reads it
+        if not model.is_file():
+            raise UserError(f"--model {model.parent}: a folder without model.safetensors")
+    return model
+
+
+def _of_split(paths: list[Path], model: Path | None, split: str) -> list[Path]:
+    """The meshes among the model's recorded ``split`` ("val" or "train") shapes, matched by file name."""
+    from imdnet.checkpoint import load_model
+    from imdnet.pipeline import load_default_model
+
+    _, info = load_model(model) if model else load_default_model()
+    names = set(info.get(f"{split}_shapes", []))
+    if not names:
+        raise UserError(f"the model has no recorded {split} shapes: use --split all")
+    paths = [p for p in paths if p.stem in names]
+    if not paths:
+        raise UserError(f"none of the meshes is among the model's {split} shapes")
+    return paths
+
+
+def _at_most(paths: list[Path], max_vertices: int) -> tuple[list[Path], list[dict]]:
+    """The meshes with at most ``max_vertices`` vertices (0: all), and the failures of those that did not load."""
+    if not max_vertices:
+        return paths, []
+    from sphparam.io import MeshIOError, load_mesh
+
+    kept, errors = [], []
+    for p in paths:
+        try:
+            if len(load_mesh(p)[0]) <= max_vertices:
+                kept.append(p)
+        except MeshIOError as e:  # reported with the other failed meshes
+            errors.append({"mesh": p.stem, "done": 0, "error": f"MeshIOError: {e}"})
+    return kept, errors
+
+
+def _run_jobs(jobs: list[dict], workers: int, console, errors: list) -> None:
+    """Every mesh's missing cells (:func:`_mesh_job`), in this process or in ``workers`` worker processes; each
+    mesh's outcome reported as it ends, the failures added to ``errors``."""
+    from ._kernels import DENOISE_STAGES, compile_notice
+
+    compile_notice(console, DENOISE_STAGES["guided"])
+    if workers == 1:
+        for res in (_mesh_job(j) for j in jobs):
+            _report(console, res, errors)
+        return
+    import multiprocessing
+
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=worker_signals) as pool:
+        futures = {pool.submit(_mesh_job, j): j["mesh"] for j in jobs}
+        try:
+            for fut in as_completed(futures):
+                try:
+                    res = fut.result()
+                except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
+                    res = {"mesh": futures[fut], "done": 0, "error": f"worker crashed: {type(e).__name__}: {e}"}
+                _report(console, res, errors)
+        except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
+            pool.shutdown(wait=False, cancel_futures=True)
+            for child in multiprocessing.active_children():
+                child.terminate()  # worker_signals: ends at once, leaving no temporary file
+            raise
+
+
+def _partial_failure(errors: list[dict], n_meshes: int, out: Path) -> None:
+    """A partial failure: exit 2, as `imd dataset build`; exit 1 if one failed for a bug."""
+    bugs = [e for e in errors if e.get("bug")]
+    first = (bugs or errors)[0]
+    line = f"{len(errors)} of {n_meshes} meshes failed (listed in {out / 'bench.json'}); " \
+           f"first: {first['mesh']}: {first['error']}"
+    if bugs:
+        typer.echo(f"imd: bug: {line} ({BUG_HINT})", err=True)
+        raise typer.Exit(1)
+    fail(line)
 
 
 def _check_settings(out: Path, model: Path | None, r: int | None, seed: int, paths) -> None:
@@ -399,6 +446,7 @@ def _check_settings(out: Path, model: Path | None, r: int | None, seed: int, pat
 
 
 def _report(console, res: dict, errors: list) -> None:
+    """Print one mesh's outcome (its traceback too under --debug); a failure is added to ``errors``."""
     trace = res.pop("traceback", None)
     if trace and debugging():
         console.file.write(trace)

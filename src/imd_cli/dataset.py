@@ -1,4 +1,4 @@
-"""`imd dataset build`, `imd dataset synth` and `imd dataset cad`."""
+"""`imd dataset build`, `imd dataset pack`, `imd dataset synth` and `imd dataset cad`."""
 
 from __future__ import annotations
 
@@ -7,9 +7,29 @@ from pathlib import Path
 
 import typer
 
-from ._common import UserError, check_output_folder, fail, removing_new_folder, user_errors
+from ._common import UserError, check_output_folder, choice, fail, removing_new_folder, user_errors
 
 dataset_app = typer.Typer(help="Build training datasets.", no_args_is_help=True)
+
+#: imdnet.batch.EXECUTORS (kept here so that --help imports no library; tests check they agree)
+EXECUTORS = ("local", "dask")
+EXECUTOR_HELP = ("local: processes of this machine; dask: one task per input on a dask.distributed cluster "
+                 "(pip install 'imdnet[cluster]'; every worker must see the inputs and the output folder).")
+SCHEDULER_HELP = ("--executor dask: address of a running scheduler (tcp://HOST:8786); without it, a local cluster "
+                  "of --workers processes.")
+
+
+def check_executor_options(executor: str, workers: int | None, scheduler: str | None) -> None:
+    """The CLI's words for :func:`imdnet.batch.check_executor` (which then refuses dask if it is not installed)."""
+    from imdnet.batch import check_executor
+
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    if scheduler is not None and executor != "dask":
+        raise UserError("--scheduler needs --executor dask")
+    if scheduler is not None and workers is not None:
+        raise UserError("--workers sizes a local cluster; the cluster of --scheduler has its own workers")
+    check_executor(executor, workers, scheduler)
 
 
 @dataset_app.command("build")
@@ -17,13 +37,17 @@ def build_command(
     sources: list[Path] = typer.Argument(..., metavar="SRC...", help="Mesh files and/or folders of mesh files."),
     out: Path = typer.Option(..., "-o", "--out", help="Dataset folder (created; existing shapes are kept)."),
     r: int = typer.Option(6, "-r", "--level", help="Icosphere level of the stored clean remeshing."),
-    workers: int = typer.Option(1, "--workers", help="Parallel processes."),
+    workers: int = typer.Option(None, "--workers", help="Parallel processes (default 1; --executor dask without "
+                                "--scheduler: one per CPU core)."),
     seed: int = typer.Option(0, "--seed", help="Parametrization seed."),
+    executor: str = typer.Option("local", "--executor", **choice("--executor", EXECUTORS), help=EXECUTOR_HELP),
+    scheduler: str = typer.Option(None, "--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP),
 ) -> None:
     """Validate, normalise and parametrize every shape once; store S and the remesh operator per shape.
 
     Resumable: shapes already in OUT are skipped, every file is written atomically. Failures are logged with
-    their reason and skipped (exit 2 once the others are built).
+    their reason and skipped (exit 2 once the others are built); a shape whose worker died (killed, out of
+    memory) is one of them, built by running the command again. `imd dataset pack` packs OUT into shards.
     """
     from rich.console import Console
     from rich.markup import escape
@@ -37,8 +61,7 @@ def build_command(
 
         if not 1 <= r <= 8:
             raise UserError(f"-r must be in 1..8, got {r}")
-        if workers < 1:
-            raise UserError(f"--workers must be >= 1, got {workers}")
+        check_executor_options(executor, workers, scheduler)
         check_output_folder(out, "--out")
         n = len(find_meshes(sources))
         if n == 0:
@@ -53,7 +76,8 @@ def build_command(
                                    markup=False, soft_wrap=True)
 
         with removing_new_folder(out):
-            rows = build_dataset(sources, out, r=r, workers=workers, seed=seed, progress=progress)
+            rows = build_dataset(sources, out, r=r, workers=workers, seed=seed, progress=progress, executor=executor,
+                                 scheduler=scheduler)
     table = Table(title=f"imd dataset build → {out}")
     for c in ("shape", "status", "vertices", "multi cells", "seconds / reason"):
         table.add_column(c)
@@ -70,6 +94,30 @@ def build_command(
         first = next(x for x in rows if x["status"] == "failed")
         where = f"listed in {out / 'manifest.json'}" if (out / "manifest.json").is_file() else "no dataset written"
         fail(f"{counts['failed']} of {len(rows)} shapes failed ({where}); first: {first['reason']}")
+
+
+@dataset_app.command("pack")
+def pack_command(
+    src: Path = typer.Argument(..., metavar="SRC", help="Dataset folder (`imd dataset build`), or a packed dataset."),
+    out: Path = typer.Option(..., "-o", "--out", help="Packed dataset folder (created; an earlier pack there is "
+                             "replaced)."),
+    shard_size: int = typer.Option(500, "--shard-size", metavar="K", help="Shapes per shard."),
+) -> None:
+    """Pack a dataset's shape files into shards of K shapes (uncompressed zip archives, indexed by OUT/manifest.json).
+
+    `imd train` and `imd eval` read a packed dataset as they read the folder, with the same samples; each shape is
+    read from its shard directly (random access), by any number of processes at once. Written atomically: a pack
+    that was stopped is completed by running it again.
+    """
+    with user_errors():
+        from imdnet.data import pack_dataset
+
+        if shard_size < 1:
+            raise UserError(f"--shard-size must be >= 1, got {shard_size}")
+        check_output_folder(out, "--out")
+        with removing_new_folder(out):
+            manifest = pack_dataset(src, out, shard_size=shard_size)
+    typer.echo(f"{len(manifest['shapes'])} shapes in {len(manifest['shards'])} shards → {out}")
 
 
 @dataset_app.command("synth")

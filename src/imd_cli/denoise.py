@@ -28,6 +28,7 @@ from ._common import (
     worker_signals,
     write_json_atomic,
 )
+from .dataset import EXECUTOR_HELP, EXECUTORS, SCHEDULER_HELP, check_executor_options
 
 CONNECTIVITIES = ("original", "icosphere")
 #: imdnet.pipeline.TRANSFERS (kept here so that --help imports no torch; tests/test_cli.py checks they agree)
@@ -70,7 +71,11 @@ def denoise_command(
     repair: bool = typer.Option(False, "--repair/--no-repair",
                                 help="If IN is not closed genus 0, run `imd repair` on it first (in memory; "
                                      "--connectivity original then means the repaired mesh's)."),
-    workers: int = typer.Option(1, "--workers", help="Batch: meshes denoised in parallel (processes)."),
+    workers: int = typer.Option(None, "--workers", help="Batch: meshes denoised in parallel (processes; default 1, "
+                                "--executor dask without --scheduler: one per CPU core)."),
+    executor: str = typer.Option("local", "--executor", **choice("--executor", EXECUTORS),
+                                 help="Batch: " + EXECUTOR_HELP),
+    scheduler: str = typer.Option(None, "--scheduler", metavar="ADDRESS", help="Batch: " + SCHEDULER_HELP),
 ) -> None:
     """Denoise IN with IMD-Net and write the result in your own connectivity (or on the icosphere).
 
@@ -80,116 +85,172 @@ def denoise_command(
     extremely anisotropic shape, e.g. a sphere scaled 1000:1:1, is the usual cause. --report has the numbers.
 
     A batch (`imd denoise a.ply b.ply scans/ -o OUT_DIR`, glob patterns too) writes OUT_DIR/<IN's name> for each
-    input, reports a failed file on stderr and goes on, prints one table at the end and exits 2 if any failed.
+    input, reports a failed file on stderr and goes on, prints one table at the end and exits 2 if any failed;
+    --executor dask runs it on a dask.distributed cluster (docs/scaling.md).
     """
     if _is_batch(inputs, out):
         return _batch(inputs, out, model=model, r=r, connectivity=connectivity, render=render, gt=gt, device=device,
                       report=report, threads=threads, seed=seed, transfer=transfer, refine=refine, strength=strength,
                       sigma_n=sigma_n, sigma_g=sigma_g, sigma_p=sigma_p, normal_iters=normal_iters, repair=repair,
-                      workers=workers)
+                      workers=workers, executor=executor, scheduler=scheduler)
     inp = inputs[0]
     from rich.console import Console
 
     console = Console(stderr=True)
     with user_errors(None if repair else _HINT):
-        import numpy as np
-        import torch
-
         from imdnet.checkpoint import load_model
-        from imdnet.pipeline import load_default_model, run
-        from sphparam.io import MESH_SUFFIXES, load_mesh, save_mesh
+        from imdnet.pipeline import load_default_model
+        from sphparam.io import save_mesh
 
-        if workers < 1:
-            raise UserError(f"--workers must be >= 1, got {workers}")
-        if refine is not None and refine < 0:
-            raise UserError(f"--refine must be >= 0, got {refine}")
-        guided = _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
-        check_device(device)
-        if r is not None and not 1 <= r <= 8:
-            raise UserError(f"-r must be in 1..8, got {r}")
-        if threads is not None:
-            if threads < 1:
-                raise UserError(f"--threads must be >= 1, got {threads}")
-            torch.set_num_threads(threads)
-        check_output_path(inp, out, MESH_SUFFIXES)
-        for extra in (render, report):
-            if extra is not None:
-                check_output_path(inp, extra)
-        check_distinct_outputs(**{"-o": out, "--render": render, "--report": report})
-        if render is not None and render.suffix.lower() != ".png":
-            raise UserError(f"--render must name a .png file, got {render}")
-        if render is not None and not render_available():
-            raise UserError(f"--render needs pyvista or matplotlib: {RENDER_HINT}")
+        if executor != "local" or scheduler is not None:
+            raise UserError("--executor and --scheduler run a batch: give several IN, a folder or -o DIR")
+        guided = _check_single(inp, out, render=render, report=report, workers=workers, refine=refine, r=r,
+                               threads=threads, device=device, options=(transfer, strength, sigma_n, sigma_g, sigma_p,
+                                                                        normal_iters))
         stages = Stages()
-        with stages("read"):
-            V, F = load_mesh(inp)
-            Vgt = None
-            if gt is not None:
-                Vgt, Fgt = load_mesh(gt)
-                if Vgt.shape != V.shape or not np.array_equal(Fgt, F):
-                    raise UserError(f"--gt {gt} must have the same vertices count and faces as {inp}")
-        repaired = None
-        if repair:
-            repaired = _repair_if_needed(V, F, gt, inp, stages, console)
-            if repaired is not None:
-                V, F = repaired.V, repaired.F
+        V, F, Vgt = _read(inp, gt, stages)
+        repaired = _repair_if_needed(V, F, gt, inp, stages, console) if repair else None
+        if repaired is not None:
+            V, F = repaired.V, repaired.F
         with stages("load model"):
-            net, info = load_model(model, device) if model is not None else load_default_model(device)
-        from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
-
-        from ._kernels import DENOISE_STAGES, compile_notice, progress_label
-
-        label = progress_label(compile_notice(console, DENOISE_STAGES[transfer]))  # a cold numba cache: say so
-        with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
-                      console=console, transient=True) as bar:  # the spinner and the clock tick while numba compiles
-            task = bar.add_task(label("denoise"), total=1.0)
-            res = run(V, F, net, r=r, seed=seed, device=device, transfer=transfer, refine=refine, **guided,
-                      progress=lambda st, fr: bar.update(task, completed=fr, description=label(st)))
-        trust = res.fidelity
-        if connectivity == "original" and not trust["ok"]:  # refused: one line, exit 2, nothing written
-            hint = "" if res.transfer == "guided" else "; the default --transfer guided may do better"
-            raise UserError(f"the denoised mesh is not trustworthy, nothing was written: {trust['problem']}{hint}")
+            net, _ = load_model(model, device) if model is not None else load_default_model(device)
+        res = _denoise_with_progress(V, F, net, console, r=r, seed=seed, device=device, transfer=transfer,
+                                     refine=refine, **guided)
+        if connectivity == "original":
+            _refuse_untrustworthy(res)  # one line, exit 2, nothing written
         for note in res.notes:
             console.print(f"note: {note}")
         stages.times.update(res.seconds)
+        Vout, Fout = (res.vertices, F) if connectivity == "original" else (res.icosphere_vertices, res.icosphere_faces)
         with stages("write"):
-            if connectivity == "original":
-                Vout, Fout = res.vertices, F
-            else:
-                Vout, Fout = res.icosphere_vertices, res.icosphere_faces
             save_mesh(out, Vout, Fout)
-        stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
-                 "connectivity": connectivity, "transfer": res.transfer, "refine": res.refine,
-                 "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
-        stats["check"] = {k: v if not isinstance(v, float) or np.isfinite(v) else None for k, v in trust.items()}
-        if res.transfer == "guided":
-            stats["noise_estimate"] = res.noise_estimate
-            # JSON has no inf / nan: an infinite width (that term off) or no residual is written as null
-            stats["filter"] = {k: v if not isinstance(v, float) or np.isfinite(v) else None
-                               for k, v in res.filter.items()}
-        if repaired is not None:
-            stats["repair_notes"] = repaired.notes
-        if Vgt is not None:
-            from imdnet.metrics import angular_error, distance_error
-
-            stats["E_theta_noisy"] = float(angular_error(V, Vgt, F))
-            stats["E_theta"] = float(angular_error(res.vertices, Vgt, F))
-            stats["E_D_noisy"] = float(distance_error(V, Vgt))
-            stats["E_D"] = float(distance_error(res.vertices, Vgt))
+        stats = _single_stats(inp, out, V, F, Vgt, res, connectivity, stages, repaired)
         if render is not None:
             with stages("render"):
-                from ._render import render as render_png
-
-                panels = [{"title": "input", "V": V, "F": F}, {"title": "denoised (IMD-Net)", "V": Vout, "F": Fout}]
-                if Vgt is not None:
-                    from ._render import error_panel
-
-                    err = np.linalg.norm(res.vertices - Vgt, axis=1)  # coloured as % of the ground truth's diagonal
-                    panels.append(error_panel("error vs ground truth", res.vertices, F, err, Vgt))
-                    panels.append({"title": "ground truth", "V": Vgt, "F": F})
-                stats["render_backend"] = render_png(render, panels)
+                stats["render_backend"] = _render_result(render, V, F, Vout, Fout, Vgt, res)
         if report is not None:
             write_json_atomic(report, stats)
+    Console().print(_summary_line(inp, out, len(V), res, stats, connectivity, stages), highlight=False)
+
+
+# ---- the steps of `imd denoise IN -o OUT` ----
+
+def _check_single(inp, out, *, render, report, workers, refine, r, threads, device, options) -> dict:
+    """Every option of a single input checked (``--threads`` applied) before the mesh is read; returns the keyword
+    arguments of the guided transfer (:func:`_guided_options` of ``options``)."""
+    import torch
+
+    from sphparam.io import MESH_SUFFIXES
+
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    if refine is not None and refine < 0:
+        raise UserError(f"--refine must be >= 0, got {refine}")
+    guided = _guided_options(*options)
+    check_device(device)
+    if r is not None and not 1 <= r <= 8:
+        raise UserError(f"-r must be in 1..8, got {r}")
+    if threads is not None:
+        if threads < 1:
+            raise UserError(f"--threads must be >= 1, got {threads}")
+        torch.set_num_threads(threads)
+    check_output_path(inp, out, MESH_SUFFIXES)
+    for extra in (render, report):
+        if extra is not None:
+            check_output_path(inp, extra)
+    check_distinct_outputs(**{"-o": out, "--render": render, "--report": report})
+    if render is not None and render.suffix.lower() != ".png":
+        raise UserError(f"--render must name a .png file, got {render}")
+    if render is not None and not render_available():
+        raise UserError(f"--render needs pyvista or matplotlib: {RENDER_HINT}")
+    return guided
+
+
+def _read(inp, gt, stages):
+    """``(V, F, Vgt)``: the input mesh and the ground truth's vertices (None without ``--gt``)."""
+    import numpy as np
+
+    from sphparam.io import load_mesh
+
+    with stages("read"):
+        V, F = load_mesh(inp)
+        Vgt = None
+        if gt is not None:
+            Vgt, Fgt = load_mesh(gt)
+            if Vgt.shape != V.shape or not np.array_equal(Fgt, F):
+                raise UserError(f"--gt {gt} must have the same vertices count and faces as {inp}")
+    return V, F, Vgt
+
+
+def _denoise_with_progress(V, F, net, console, **kwargs):
+    """``imdnet.pipeline.denoise_mesh`` under a spinner, its clock and the current stage (transient, stderr)."""
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    from imdnet.pipeline import denoise_mesh
+
+    from ._kernels import DENOISE_STAGES, compile_notice, progress_label
+
+    label = progress_label(compile_notice(console, DENOISE_STAGES[kwargs["transfer"]]))  # a cold numba cache
+    with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as bar:  # the spinner and the clock tick while numba compiles
+        task = bar.add_task(label("denoise"), total=1.0)
+        return denoise_mesh(V, F, net, **kwargs,
+                            progress=lambda st, fr: bar.update(task, completed=fr, description=label(st)))
+
+
+def _refuse_untrustworthy(res) -> None:
+    """A result in the input's connectivity that failed the pipeline's check is refused (nothing is written)."""
+    if not res.fidelity["ok"]:
+        hint = "" if res.transfer == "guided" else "; the default --transfer guided may do better"
+        raise UserError(f"the denoised mesh is not trustworthy, nothing was written: {res.fidelity['problem']}{hint}")
+
+
+def _finite(values: dict) -> dict:
+    """JSON has no inf / nan: an infinite width (that term off) or no residual is written as null."""
+    import numpy as np
+
+    return {k: v if not isinstance(v, float) or np.isfinite(v) else None for k, v in values.items()}
+
+
+def _single_stats(inp, out, V, F, Vgt, res, connectivity, stages, repaired) -> dict:
+    """What ``--report`` writes for one input."""
+    stats = {"input": str(inp), "output": str(out), "vertices": int(len(V)), "faces": int(len(F)), "r": res.r,
+             "connectivity": connectivity, "transfer": res.transfer, "refine": res.refine,
+             "seconds": {k: round(v, 4) for k, v in stages.times.items()}, "seconds_total": round(stages.total, 4)}
+    stats["check"] = _finite(res.fidelity)
+    if res.transfer == "guided":
+        stats["noise_estimate"] = res.noise_estimate
+        stats["filter"] = _finite(res.filter)
+    if repaired is not None:
+        stats["repair_notes"] = repaired.notes
+    if Vgt is not None:
+        from imdnet.metrics import angular_error, distance_error
+
+        stats["E_theta_noisy"] = float(angular_error(V, Vgt, F))
+        stats["E_theta"] = float(angular_error(res.vertices, Vgt, F))
+        stats["E_D_noisy"] = float(distance_error(V, Vgt))
+        stats["E_D"] = float(distance_error(res.vertices, Vgt))
+    return stats
+
+
+def _render_result(path, V, F, Vout, Fout, Vgt, res) -> str:
+    """The before / after PNG (with ``--gt``: the error heat map and the ground truth too); returns the backend."""
+    import numpy as np
+
+    from ._render import render as render_png
+
+    panels = [{"title": "input", "V": V, "F": F}, {"title": "denoised (IMD-Net)", "V": Vout, "F": Fout}]
+    if Vgt is not None:
+        from ._render import error_panel
+
+        err = np.linalg.norm(res.vertices - Vgt, axis=1)  # coloured as % of the ground truth's diagonal
+        panels.append(error_panel("error vs ground truth", res.vertices, F, err, Vgt))
+        panels.append({"title": "ground truth", "V": Vgt, "F": F})
+    return render_png(path, panels)
+
+
+def _summary_line(inp, out, n_vertices, res, stats, connectivity, stages) -> str:
+    """The one stdout line of a single input: what was made, how, and the time of every stage."""
     parts = ", ".join(f"{k} {v:.2f} s" for k, v in stages.times.items())
     how = f"original, {stats['transfer']} transfer, {stats['refine']} iterations" if connectivity == "original" \
         else connectivity
@@ -201,14 +262,14 @@ def denoise_command(
                f"{p['normal_iters_max']}" + (f" and a polish of {p['polish_iters']} (σ_n {p['polish_sigma_n']:.2f})"
                                            if p.get("polish_iters") else "") +
                f", ≤ {res.refine} vertex iterations)")
-    line = f"denoised {inp.name}: {len(V)} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
-    if Vgt is not None:
+    line = f"denoised {inp.name}: {n_vertices} vertices, r={res.r} → {out} ({how}); {parts}; total {stages.total:.2f} s"
+    if "E_theta" in stats:
         line += f"; E_θ {stats['E_theta_noisy']:.2f}° → {stats['E_theta']:.2f}°"
-    Console().print(line, highlight=False)
+    return line
 
 
 def _guided_options(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> dict:
-    """The keyword arguments of ``imdnet.pipeline.run`` for the "guided" options given on the command line."""
+    """The keyword arguments of ``imdnet.pipeline.denoise_mesh`` for the "guided" options given on the command line."""
     given = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("sigma_p", sigma_p),
                                ("normal_iters", normal_iters)) if v is not None}
     if strength != "auto":
@@ -326,19 +387,20 @@ def _batch_job(job: dict) -> dict:
     import torch
 
     from imdnet.checkpoint import load_model
-    from imdnet.pipeline import load_default_model, run
+    from imdnet.pipeline import denoise_mesh, load_default_model
     from sphparam.io import load_mesh, save_mesh
 
     t0 = time.perf_counter()
-    inp, out = Path(job["input"]), Path(job["output"])
-    row = {"input": str(inp), "output": str(out), "status": "failed", "notes": []}
+    row = {"input": job["input"], "output": job["output"], "status": "failed", "notes": []}
+    # the paths as given; on a cluster, from the batch's working directory (a worker need not share it)
+    inp, out = (Path(job["cwd"], job[k]) for k in ("input", "output"))
     try:
         if job["threads"]:
             torch.set_num_threads(job["threads"])
-        key = (job["model"], job["device"])
+        model = str(Path(job["cwd"], job["model"])) if job["model"] else None
+        key = (model, job["device"])
         if key not in _MODELS:
-            _MODELS[key] = (load_model(job["model"], job["device"]) if job["model"] else
-                            load_default_model(job["device"]))[0]
+            _MODELS[key] = (load_model(model, job["device"]) if model else load_default_model(job["device"]))[0]
         V, F = load_mesh(inp)
         n_in = len(V)
         if job["repair"]:
@@ -348,11 +410,9 @@ def _batch_job(job: dict) -> dict:
             if repaired is not None:
                 V, F = repaired.V, repaired.F
                 row["notes"].append(f"not a closed genus-0 mesh: repaired first ({len(V)} vertices)")
-        res = run(V, F, _MODELS[key], **job["run"])
-        if job["connectivity"] == "original" and not res.fidelity["ok"]:
-            hint = "" if res.transfer == "guided" else "; the default --transfer guided may do better"
-            raise UserError(f"the denoised mesh is not trustworthy, nothing was written: "
-                            f"{res.fidelity['problem']}{hint}")
+        res = denoise_mesh(V, F, _MODELS[key], **job["run"])
+        if job["connectivity"] == "original":
+            _refuse_untrustworthy(res)
         row["notes"].extend(res.notes)
         if job["connectivity"] == "original":
             save_mesh(out, res.vertices, F)
@@ -372,7 +432,7 @@ def _batch_job(job: dict) -> dict:
 
 
 def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, threads, seed, transfer, refine,
-           strength, sigma_n, sigma_g, sigma_p, normal_iters, repair, workers) -> None:
+           strength, sigma_n, sigma_g, sigma_p, normal_iters, repair, workers, executor, scheduler) -> None:
     """`imd denoise IN... -o DIR`: every option checked and every output named before the first mesh is read."""
     import os
 
@@ -382,12 +442,12 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
 
     console = Console(stderr=True)
     with user_errors(None if repair else _HINT):
+        from imdnet.batch import run_jobs
         from sphparam.io import MESH_SUFFIXES
 
         if render is not None or gt is not None:
             raise UserError("--render and --gt take one input: give one IN and -o FILE")
-        if workers < 1:
-            raise UserError(f"--workers must be >= 1, got {workers}")
+        check_executor_options(executor, workers, scheduler)
         if refine is not None and refine < 0:
             raise UserError(f"--refine must be >= 0, got {refine}")
         if r is not None and not 1 <= r <= 8:
@@ -418,11 +478,17 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
             check_output_path(files[0], report)
             if report.resolve() in targets:
                 raise UserError(f"--report {report} is one of the denoised meshes: choose another name")
-        per_worker = threads or (max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None)
+        cores = os.cpu_count() or 1
+        if scheduler is not None:  # a cluster's worker: its own environment decides (one thread under dask worker)
+            per_worker = threads
+        elif executor == "dask":  # a local cluster's workers share this machine's cores
+            per_worker = threads or max(1, cores // (workers or cores))
+        else:
+            per_worker = threads or (max(1, cores // workers) if workers and workers > 1 else None)
         run_args = {"r": r, "seed": seed, "device": device, "transfer": transfer, "refine": refine, **guided}
         jobs = [{"input": str(f), "output": str(out / t.name), "model": str(model) if model else None,
                  "device": device, "threads": per_worker, "repair": repair, "connectivity": connectivity,
-                 "run": run_args} for t, f in targets.items()]
+                 "run": run_args, "cwd": os.getcwd() if executor == "dask" else ""} for t, f in targets.items()]
         from ._kernels import DENOISE_STAGES, compile_notice
 
         compile_notice(console, DENOISE_STAGES[transfer])  # the workers compile them (each its own, in parallel)
@@ -444,11 +510,12 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
 
         with removing_new_folder(out):
             out.mkdir(parents=True, exist_ok=True)
-            if workers == 1 or len(jobs) == 1:
-                for job in jobs:
-                    done(_batch_job(job))
-            else:
-                _parallel(jobs, workers, done)
+            for outcome in run_jobs(_batch_job, jobs, executor=executor, workers=workers, scheduler=scheduler,
+                                    initializer=worker_signals, start_method="spawn"):
+                job = jobs[outcome.index]
+                done(outcome.result if outcome.lost is None else
+                     {"input": job["input"], "output": job["output"], "status": "failed", "notes": [],
+                      "reason": outcome.lost, "seconds": 0.0})
             if report is not None:
                 write_json_atomic(report, {"output": str(out), "files": rows})
     order = {str(f): k for k, f in enumerate(files)}
@@ -476,26 +543,3 @@ def _batch(inputs, out, *, model, r, connectivity, render, gt, device, report, t
             raise typer.Exit(1)
         fail(line)
 
-
-def _parallel(jobs: list, workers: int, done) -> None:
-    """Run :func:`_batch_job` in ``workers`` spawned processes; ``done(row)`` as each finishes (as `imd bench`)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                             initializer=worker_signals) as pool:
-        futures = {pool.submit(_batch_job, j): j for j in jobs}
-        try:
-            for fut in as_completed(futures):
-                try:
-                    row = fut.result()
-                except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
-                    j = futures[fut]
-                    row = {"input": j["input"], "output": j["output"], "status": "failed", "notes": [],
-                           "reason": f"worker crashed: {describe_bug(e)}", "seconds": 0.0}
-                done(row)
-        except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
-            pool.shutdown(wait=False, cancel_futures=True)
-            for child in multiprocessing.active_children():
-                child.terminate()  # worker_signals: ends at once, leaving no temporary file
-            raise

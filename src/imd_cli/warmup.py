@@ -31,7 +31,7 @@ def warmup_command(
             return
         import icosphere
         from imdnet.noise import gaussian_normal_noise
-        from imdnet.pipeline import load_default_model, run
+        from imdnet.pipeline import denoise_mesh, load_default_model
 
         t = time.perf_counter()
         V, F = icosphere.icosphere(3)  # 642 vertices: every kernel of the pipeline runs, quickly
@@ -41,7 +41,7 @@ def warmup_command(
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(), console=console,
                       transient=True) as bar:
             task = bar.add_task("warm-up", total=None)
-            run(noisy, F, net, progress=lambda st, fr: bar.update(task, description=f"warm-up: {st}"))
+            denoise_mesh(noisy, F, net, progress=lambda st, fr: bar.update(task, description=f"warm-up: {st}"))
         left = cold_stages(stages)
     if left:
         typer.echo(f"warm-up done in {time.perf_counter() - t:.1f} s, but numba did not cache: {', '.join(left)} "

@@ -453,7 +453,7 @@ def test_rejects_non_numeric_V(fn):
 @pytest.mark.parametrize("fn", ALL, ids=IDS)
 def test_rejects_bad_V_shape(fn):
     V, F, _ = noisy_sphere()
-    with pytest.raises(ValueError, match=r"V must be \(n, 3\) float with n > 0, got \(162, 2\)"):
+    with pytest.raises(ValueError, match=r"V must be \(n, 3\) with n > 0, got \(162, 2\)"):
         fn(V[:, :2], F)
     with pytest.raises(ValueError, match="V must be"):
         fn(np.zeros((0, 3)), F)
@@ -463,7 +463,7 @@ def test_rejects_bad_V_shape(fn):
 def test_rejects_non_finite_V(fn):
     V, F, _ = noisy_sphere()
     V[5, 1] = np.nan
-    with pytest.raises(ValueError, match="V must be finite, got 1 non-finite"):
+    with pytest.raises(ValueError, match="V must be finite, got NaN or inf in 1 of 162 rows"):
         fn(V, F)
 
 
@@ -477,7 +477,7 @@ def test_rejects_non_integer_F(fn):
 @pytest.mark.parametrize("fn", ALL, ids=IDS)
 def test_rejects_bad_F_shape(fn):
     V, _, _ = noisy_sphere()
-    with pytest.raises(ValueError, match=r"F must be \(m, 3\) int, got \(120, 4\)"):
+    with pytest.raises(ValueError, match=r"F must be \(m, 3\) with m > 0, got \(120, 4\)"):
         fn(V, np.zeros((120, 4), dtype=np.int64))
 
 

@@ -57,10 +57,10 @@ def test_scores_are_the_metrics_of_the_right_meshes(cells):
 
 
 def test_imdnet_transfers_are_run_with_that_transfer_on_the_same_noisy_copy():
-    """"imdnet-normals" is ``run(..., transfer="normals")`` on the benchmark's noisy copy and parametrization;
+    """"imdnet-normals" is ``denoise_mesh(..., transfer="normals")`` on the benchmark's noisy copy and parametrization;
     "imdnet" is the default (guided) transfer; the icosphere scores are those of the same network output."""
     from imdnet.benchmark import METHODS
-    from imdnet.pipeline import run
+    from imdnet.pipeline import denoise_mesh
 
     assert METHODS[:3] == ("imdnet", "imdnet-normals", "imdnet-displacement")
     V, F = blob(1, level=3)
@@ -75,7 +75,7 @@ def test_imdnet_transfers_are_run_with_that_transfer_on_the_same_noisy_copy():
     noisy = noisy_copy(Vn, Fv, 0.3, 0, "blob")
     S = sphparam.parametrize(noisy, Fv, method=PARAMETRIZATION, seed=0)
     for method, transfer in (("imdnet", "guided"), ("imdnet-normals", "normals")):
-        res = run(noisy, Fv, model, r=2, seed=0, parametrization=S, transfer=transfer)
+        res = denoise_mesh(noisy, Fv, model, r=2, seed=0, parametrization=S, transfer=transfer)
         np.testing.assert_allclose(outputs[(0.3, method)], res.vertices, rtol=0, atol=1e-12)
         assert got[method].E_theta == pytest.approx(angular_error(res.vertices, Vn, Fv), rel=1e-9)
     assert not np.allclose(outputs[(0.3, "imdnet-normals")], outputs[(0.3, "imdnet")])

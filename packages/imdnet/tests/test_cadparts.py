@@ -70,7 +70,7 @@ def test_remesh_part_rejects_vertex_counts_out_of_range(n):
 
 def test_remesh_part_rejects_bad_arrays_before_remeshing():
     V, F = _box()
-    with pytest.raises(ValueError, match="F indices must lie in"):
+    with pytest.raises(ValueError, match="F must index vertices"):
         remesh_part(V, np.where(F == 7, 8, F))  # would crash libigl
     with pytest.raises(TypeError, match="F must be an integer array"):
         remesh_part(V, F.astype(float))

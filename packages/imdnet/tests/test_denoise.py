@@ -10,7 +10,7 @@ from imdnet.data import PARAMETRIZATION
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
-from imdnet.pipeline import TRANSFERS, denoise, denoise_icosphere, fit_to_normals, run
+from imdnet.pipeline import TRANSFERS, denoise, denoise_icosphere, denoise_mesh, fit_to_normals
 from sphparam.remesh import remesh
 
 from .conftest import blob
@@ -45,19 +45,19 @@ def test_oracle_network_gives_a_clean_mesh_in_the_original_connectivity(noisy_bl
     net = Oracle(r, V, F)
     net.V_noisy = noisy
     e_noisy = angular_error(noisy, V, F)
-    e_cells = angular_error(run(noisy, F, net, transfer="displacement", refine=0).vertices, V, F)
-    e_refined = angular_error(run(noisy, F, net, transfer="displacement", refine=10).vertices, V, F)
+    e_cells = angular_error(denoise_mesh(noisy, F, net, transfer="displacement", refine=0).vertices, V, F)
+    e_refined = angular_error(denoise_mesh(noisy, F, net, transfer="displacement", refine=10).vertices, V, F)
     # measured (blob, 2562 vertices, b=0.3): noisy 28.5°; r=4: cells only 5.9°, + normal fitting 0.11°; r=5: exact
     assert e_refined < 0.35 * e_noisy and e_refined <= e_cells + 1e-9, (e_noisy, e_cells, e_refined)
     if r == 5:  # all 2562 vertices are alone in their cell: the displacement alone is exact
         assert e_cells < 1e-3
     # "normals" integrates the oracle's normals from the noisy positions: no exact positions, but the normals
     # approach the clean ones with the iterations (measured r=4: 28.5° → 3 it. 3.9°, 20 it. 0.76°)
-    e3 = angular_error(run(noisy, F, net, transfer="normals").vertices, V, F)
-    e20 = angular_error(run(noisy, F, net, transfer="normals", refine=20).vertices, V, F)
+    e3 = angular_error(denoise_mesh(noisy, F, net, transfer="normals").vertices, V, F)
+    e20 = angular_error(denoise_mesh(noisy, F, net, transfer="normals", refine=20).vertices, V, F)
     assert e20 < e3 < 0.5 * e_noisy, (e_noisy, e3, e20)
     # the default ("guided") filters the input's own normals; the oracle's field only steers it
-    res = run(noisy, F, net)
+    res = denoise_mesh(noisy, F, net)
     assert res.transfer == "guided" and abs(res.noise_estimate - 0.3) < 0.075, res.noise_estimate
     assert angular_error(res.vertices, V, F) < 0.35 * e_noisy
 
@@ -70,10 +70,10 @@ def test_refine_zero_returns_the_input_and_bad_options_are_refused(noisy_blob):
     # the identity's normals are the noisy remeshing's: smoother than the input faces', so the update moves it
     assert not np.allclose(denoise(noisy, F, identity), noisy, atol=1e-6)
     with pytest.raises(ValueError, match="transfer must be one of"):
-        run(noisy, F, identity, transfer="splat")
+        denoise_mesh(noisy, F, identity, transfer="splat")
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="refine must be a non-negative integer"):
-            run(noisy, F, identity, refine=bad)
+            denoise_mesh(noisy, F, identity, refine=bad)
     for kwargs, message in (({"strength": "high"}, "strength must be 'auto' or a noise level"),
                             ({"strength": -0.1}, "strength must be 'auto' or a noise level"),
                             ({"sigma_n": 0}, "sigma_n must be finite and > 0"),
@@ -81,15 +81,15 @@ def test_refine_zero_returns_the_input_and_bad_options_are_refused(noisy_blob):
                             ({"transfer": "normals", "sigma_g": 0.3}, "sigma_g only apply to transfer='guided'"),
                             ({"transfer": "displacement", "strength": 0.2}, "strength only apply to")):
         with pytest.raises(ValueError, match=message):
-            run(noisy, F, identity, **kwargs)
+            denoise_mesh(noisy, F, identity, **kwargs)
 
 
 def test_guided_strength_and_overrides_are_used_and_reported(noisy_blob):
     V, F, noisy = noisy_blob
     identity = IMDNet(r=3, widths=(2, 2))
-    auto = run(noisy, F, identity)
+    auto = denoise_mesh(noisy, F, identity)
     assert auto.filter["b"] == auto.noise_estimate and auto.refine == 20
-    fixed = run(noisy, F, identity, strength=0.05, normal_iters=1, parametrization=auto.parametrization)
+    fixed = denoise_mesh(noisy, F, identity, strength=0.05, normal_iters=1, parametrization=auto.parametrization)
     assert fixed.filter["b"] == 0.05 and fixed.filter["normal_iters"] == 1
     assert fixed.noise_estimate == auto.noise_estimate  # measured in any case, reported
     # a weaker filter leaves more of the noise
@@ -129,9 +129,9 @@ def test_a_returned_parametrization_reproduces_the_run(noisy_blob):
     torch.manual_seed(0)
     for p in net.parameters():  # a non-identity network, so that the transfer matters
         p.data.normal_(0, 0.1)
-    first = run(noisy, F, net)
-    again = run(noisy, F, net, parametrization=first.parametrization, transfer="displacement")
-    assert np.array_equal(run(noisy, F, net, parametrization=first.parametrization).vertices, first.vertices)
+    first = denoise_mesh(noisy, F, net)
+    again = denoise_mesh(noisy, F, net, parametrization=first.parametrization, transfer="displacement")
+    assert np.array_equal(denoise_mesh(noisy, F, net, parametrization=first.parametrization).vertices, first.vertices)
     assert np.array_equal(again.icosphere_vertices, first.icosphere_vertices)
     assert not np.allclose(again.vertices, first.vertices)
 
@@ -147,7 +147,7 @@ def _containing_face_slow(S: np.ndarray, F: np.ndarray, d: np.ndarray) -> int:
 
 def test_surface_normals_are_the_clean_faces_at_corresponding_points(noisy_blob):
     V, F, noisy = noisy_blob
-    res = run(noisy, F, IMDNet(r=3, widths=(2, 2)))
+    res = denoise_mesh(noisy, F, IMDNet(r=3, widths=(2, 2)))
     normals = res.surface_normals_of(V)
     assert normals.shape == (len(res.icosphere_faces), 3)
     assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
@@ -209,7 +209,7 @@ def test_model_is_a_path_or_a_loaded_model(tiny_model_file):
     expected = denoise(V, F, model=loaded)
     np.testing.assert_array_equal(denoise(V, F, model=str(tiny_model_file)), expected)
     np.testing.assert_array_equal(denoise(V, F, model=tiny_model_file), expected)
-    res = run(V, F, str(tiny_model_file))
+    res = denoise_mesh(V, F, str(tiny_model_file))
     assert res.to_trimesh().vertices.shape == V.shape and res.to_trimesh("icosphere").vertices.shape == (162, 3)
 
 
@@ -234,7 +234,7 @@ def test_from_pretrained_carries_its_metadata(tiny_model_file):
     (lambda V, F, m: denoise(V, model=m), TypeError, "F is missing"),
     (lambda V, F, m: denoise(V, F, model=3), TypeError, "model must be None, a model file"),
     (lambda V, F, m: denoise(V, F, model="missing.safetensors"), ValueError, "missing.safetensors"),
-    (lambda V, F, m: run(V, F, m).to_trimesh("dual"), ValueError, "connectivity must be"),
+    (lambda V, F, m: denoise_mesh(V, F, m).to_trimesh("dual"), ValueError, "connectivity must be"),
 ])
 def test_api_input_checks(tiny_model_file, call, error, match):
     from imdnet.pipeline import from_pretrained
@@ -270,13 +270,14 @@ def test_the_spherical_map_is_the_one_the_model_was_trained_with(tiny_model_file
     save_model(other, IMDNet(r=2, widths=(2, 2)), {"parametrization": "authalic"})
     V, F = blob(0)
     for model in (tiny_model_file, other, from_pretrained(other), load_model(other)[0]):
-        run(V, F, model, transfer="normals", refine=0)
+        denoise_mesh(V, F, model, transfer="normals", refine=0)
     assert maps_used == ["dirichlet", "authalic", "authalic", "authalic"]
 
 
 def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, maps_used):
-    """`run(V, F, model, r=...)` with a loaded model re-instantiates its weights at that level; the copy keeps the
-    model's `.info` (so its recorded spherical map is still used) and `.source`, and names the level trained at."""
+    """`denoise_mesh(V, F, model, r=...)` with a loaded model re-instantiates its weights at that level; the copy
+    keeps the model's `.info` (so its recorded spherical map is still used) and `.source`, and names the level trained
+    at."""
     from imdnet.checkpoint import save_model
     from imdnet.pipeline import _model, from_pretrained
 
@@ -292,5 +293,5 @@ def test_a_loaded_model_run_at_another_level_keeps_its_metadata(tmp_path, maps_u
     assert _model(IMDNet(r=2, widths=(2, 2)), "cpu", 3).info == {"r_trained": 2}  # no metadata: none invented
 
     V, F = blob(0)
-    res = run(V, F, loaded, r=3, transfer="normals", refine=0)
+    res = denoise_mesh(V, F, loaded, r=3, transfer="normals", refine=0)
     assert maps_used == ["authalic"] and res.icosphere_vertices.shape == (642, 3)

@@ -7,7 +7,7 @@ import icosphere
 from imdnet.fidelity import FACE_FACTOR, NOISE_FACTOR, THIN_FRACTION, fidelity
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
-from imdnet.pipeline import run
+from imdnet.pipeline import denoise_mesh
 
 
 def _turned_over_loop(V, V_out, F):
@@ -101,15 +101,15 @@ def test_run_flags_an_untrustworthy_result_and_returns_it_unchanged(monkeypatch)
     V, F = icosphere.icosphere(2)
     V = V * [1000.0, 1.0, 1.0]
     net = IMDNet(r=2, widths=(2, 2))  # untrained: the identity on the icosphere
-    res = run(V, F, net, transfer="normals")
+    res = denoise_mesh(V, F, net, transfer="normals")
     r = res.fidelity
     assert not r["ok"] and r["flipped"] > r["flips_allowed"] and r["max_displacement"] > r["displacement_bound"], r
     assert r["anisotropy"] > 900 and any(n.startswith("the result is not trustworthy") for n in res.notes)
     real = imdnet.fidelity.fidelity
     monkeypatch.setattr(imdnet.fidelity, "fidelity", lambda *args: {**real(*args), "ok": True, "anisotropy": 1.0})
-    unchecked = run(V, F, net, transfer="normals", parametrization=res.parametrization)
+    unchecked = denoise_mesh(V, F, net, transfer="normals", parametrization=res.parametrization)
     assert np.array_equal(unchecked.vertices, res.vertices) and unchecked.notes == []  # the check only reads
     monkeypatch.undo()
-    guided = run(V, F, net, parametrization=res.parametrization)  # the default transfer does it well
+    guided = denoise_mesh(V, F, net, parametrization=res.parametrization)  # the default transfer does it well
     assert guided.fidelity["ok"] and guided.fidelity["flipped"] == 0 and guided.fidelity["b"] == guided.noise_estimate
     assert any("1009:1 anisotropic" in n and "passed the checks" in n for n in guided.notes), guided.notes

@@ -183,7 +183,7 @@ def test_edge_topology_int32_and_numpy_faces_agree():
         (lambda F: np.concatenate([F[:1, ::-1], F[1:]]), "consistently oriented"),
         (lambda F: np.concatenate([[[0, 0, 1]], F]), "repeat a vertex"),
         (lambda F: np.concatenate([[[0, -1, 2]], F]), "non-negative"),
-        (lambda F: F[:, :2], r"\(F, 3\)"),
+        (lambda F: F[:, :2], r"faces must be \(m, 3\)"),
     ],
 )
 def test_edge_topology_rejects_bad_meshes(make, match):

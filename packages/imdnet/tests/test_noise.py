@@ -144,13 +144,10 @@ def test_tangential_noise():
 ])
 def test_noise_argument_checks(fn):
     V, F = ellipsoid(1)
-    with pytest.raises(TypeError, match="V must be a numpy array"):
-        fn(V.tolist(), F, 0.1)
-    with pytest.raises(TypeError, match="F must be a numpy array"):
-        fn(V, F.tolist(), 0.1)
+    np.testing.assert_array_equal(fn(V.tolist(), F.tolist(), 0.1), fn(V, F, 0.1))  # array_like, as everywhere
     with pytest.raises(TypeError, match="F must be an integer array"):
         fn(V, F.astype(np.float64), 0.1)
-    with pytest.raises(TypeError, match="V must be a real float array"):
+    with pytest.raises(TypeError, match="V must be a real"):
         fn(V.astype(np.complex128), F, 0.1)
     with pytest.raises(ValueError, match=r"V must be \(n, 3\)"):
         fn(V[:, :2], F, 0.1)
@@ -158,9 +155,9 @@ def test_noise_argument_checks(fn):
         fn(V, F[:, :2], 0.1)
     with pytest.raises(ValueError, match="finite"):
         fn(np.where(np.arange(V.shape[0])[:, None] == 3, np.nan, V), F, 0.1)
-    with pytest.raises(ValueError, match="F indices must be in"):
+    with pytest.raises(ValueError, match="F must index vertices"):
         fn(V[:-1], F, 0.1)
-    with pytest.raises(ValueError, match="F indices must be in"):
+    with pytest.raises(ValueError, match="F must index vertices"):
         fn(V, np.where(F == 0, -1, F), 0.1)
     with pytest.raises(ValueError, match="b must be finite and >= 0"):
         fn(V, F, -0.1)

@@ -184,7 +184,7 @@ def test_remesh_cylinder_is_close_to_input():
 
 
 def test_fandisk_creases_and_flats(shapes):
-    from imdnet.shapes.remesh import _unique_edges
+    from imdnet.shapes.isotropic import _edge_faces
 
     V, F = shapes["fandisk"]
     N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
@@ -193,12 +193,23 @@ def test_fandisk_creases_and_flats(shapes):
     # measured at 2500 vertices: 78 % of faces within 0.01 deg of a plane normal (exactly flat), 15 % curved (> 2 deg)
     assert (off_plane < 0.01).mean() > 0.7
     assert (off_plane > 2.0).mean() > 0.08
-    E, EF = _unique_edges(F)
+    E, EF = _edge_faces(F)
     dihedral = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N[EF[:, 0]], N[EF[:, 1]]), -1, 1)))
     assert ((dihedral > 85) & (dihedral < 95)).sum() > 150  # measured 267: the 90 deg creases survive remeshing
     assert ((dihedral > 35) & (dihedral < 50)).sum() > 20  # the 41 deg roof crease too
     # no crease was blurred into a ramp of medium angles
     assert ((dihedral > 20) & (dihedral < 35)).sum() < 0.01 * len(E)
+
+
+def test_edge_faces_lists_the_unique_edges_and_their_two_faces(shapes):
+    from imdnet.shapes.isotropic import _edge_faces
+    from sphparam.mesh import unique_edges
+
+    _, F = shapes["fandisk"]
+    E, EF = _edge_faces(F)
+    np.testing.assert_array_equal(E, unique_edges(F))  # the same rows, in the same order
+    for (a, b), (f, g) in zip(E.tolist(), EF.tolist()):
+        assert f != g and {a, b} <= set(F[f].tolist()) and {a, b} <= set(F[g].tolist())
 
 
 def test_synth_dataset_resumable(tmp_path):
@@ -281,7 +292,7 @@ def test_ply_bytes_roundtrip(tmp_path):
         (lambda: example_part(10**6), "n_vertices"),
         (lambda: isotropic_remesh(np.zeros((8, 3)), np.zeros((8, 3), int), -1.0), "target_edge"),
         (lambda: isotropic_remesh(np.zeros((8, 2)), np.zeros((8, 3), int), 0.1), "V must be"),
-        (lambda: isotropic_remesh(np.zeros((8, 3)), np.full((8, 3), 9), 0.1), "F indices"),
+        (lambda: isotropic_remesh(np.zeros((8, 3)), np.full((8, 3), 9), 0.1), "F must index vertices"),
         (lambda: isotropic_remesh(np.eye(4, 3), np.array([[0, 1, 2]] * 4), 0.1), "closed edge-manifold"),
         (lambda: feature_edges(np.eye(4, 3), np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]), 0.0),
          "feature_angle"),

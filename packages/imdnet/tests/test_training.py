@@ -263,10 +263,15 @@ def test_init_warns_when_its_validation_shapes_would_train(tiny_dataset, tmp_pat
 
 
 def test_ddp_two_cpu_processes(tiny_dataset, tmp_path):
+    """Two ranks (gloo) on one machine, as `torchrun --nnodes N` runs them on N; they read a packed dataset."""
+    from imdnet.data import pack_dataset
+
+    data = tmp_path / "packed"
+    pack_dataset(tiny_dataset, data, shard_size=3)
     out = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "IMD_DDP_BACKEND": "gloo"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29517",
-           "-m", "imd_cli", "train", str(tiny_dataset), "-o", str(out), "-r", "2", "--widths", "4,6",
+           "-m", "imd_cli", "train", str(data), "-o", str(out), "-r", "2", "--widths", "4,6",
            "--epochs", "1", "--batch-size", "1", "--samples-per-shape", "2", "--noise", "0.2"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]

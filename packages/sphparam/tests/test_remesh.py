@@ -146,8 +146,8 @@ def test_hausdorff_against_analytic_offsets():
 
 @pytest.mark.parametrize("bad, match", [
     (lambda V, F, S: (V[:, :2], F, S), "V must be"),
-    (lambda V, F, S: (V, F + len(V), S), "indices outside"),
-    (lambda V, F, S: (V, -F, S), "indices outside"),
+    (lambda V, F, S: (V, F + len(V), S), "F must index vertices"),
+    (lambda V, F, S: (V, -F, S), "F must index vertices"),
     (lambda V, F, S: (V, F.astype(float), S), "integer"),
     (lambda V, F, S: (V, F, S * 2.0), "unit vectors"),
     (lambda V, F, S: (V, F, S[:-1]), "S must be"),

@@ -12,8 +12,9 @@ Examples
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from imdnet._lazy import lazy_names
 
 __version__ = "0.1.0"
 
@@ -79,15 +80,4 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the names as eager imports
     from imdnet.pipeline import DEFAULT_MODEL, denoise, denoise_icosphere, from_pretrained, load_default_model
 
 
-def __getattr__(name: str):
-    """Import the submodule that defines a public name on first access, and keep the name here."""
-    source = _SOURCES.get(name)
-    if source is None:
-        raise AttributeError(f"module 'imdnet' has no attribute {name!r}")
-    value = getattr(importlib.import_module(source), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_SOURCES))
+__getattr__, __dir__ = lazy_names("imdnet", _SOURCES, globals())

@@ -29,9 +29,9 @@ import numpy as np
 
 from imdnet.errors import ImdnetError
 
-__all__ = ["METHODS", "IMDNET_METHODS", "CellResult", "bench_mesh", "noisy_copy", "summarize"]
+__all__ = ["METHODS", "IMDNET_METHODS", "CellResult", "bench_mesh", "common_cells", "noisy_copy", "summarize"]
 
-#: The IMD-Net methods and the transfer of :func:`imdnet.pipeline.run` each uses: ``"imdnet"`` is
+#: The IMD-Net methods and the transfer of :func:`imdnet.pipeline.denoise_mesh` each uses: ``"imdnet"`` is
 #: ``imd denoise``'s default (the guided transfer).
 IMDNET_METHODS = {"imdnet": "guided", "imdnet-normals": "normals", "imdnet-displacement": "displacement"}
 
@@ -202,9 +202,9 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
             if method == "noisy":
                 out, ico = noisy, rm.vertices
             elif method in IMDNET_METHODS:
-                from imdnet.pipeline import run
+                from imdnet.pipeline import denoise_mesh
 
-                res = run(noisy, F, model, r=r, seed=seed, parametrization=S, transfer=IMDNET_METHODS[method])
+                res = denoise_mesh(noisy, F, model, r=r, seed=seed, parametrization=S, transfer=IMDNET_METHODS[method])
                 out, ico = res.vertices, res.icosphere_vertices
             else:
                 out = baselines[method](noisy, F)
@@ -218,6 +218,39 @@ def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf"
                                    E_D_ico=float(distance_error(ico, clean_ico)),
                                    seconds=0.0 if method == "noisy" else seconds))
     return rows
+
+
+def common_cells(rows, methods) -> list:
+    """The rows of the (mesh, b) pairs that every one of ``methods`` scored, in their order: a table of means then
+    compares the methods on the same noisy copies (a resumed or partly failed benchmark may lack some cells).
+
+    Parameters
+    ----------
+    rows : sequence of CellResult or of dicts with their fields
+    methods : sequence of str
+        The methods every kept (mesh, b) pair must have a row of (``"noisy"`` included if it is to count).
+
+    Returns
+    -------
+    rows : list
+        The rows of ``rows`` (the same objects) whose (mesh, b) pair is complete.
+
+    Examples
+    --------
+    >>> rows = [CellResult("a", 10, 0.1, 0, "noisy", 2.0, 0.1, 1.0, 0.1, 0.0),
+    ...         CellResult("a", 10, 0.1, 0, "bnf", 1.0, 0.1, 1.0, 0.1, 0.2),
+    ...         CellResult("b", 10, 0.1, 0, "noisy", 4.0, 0.3, 3.0, 0.1, 0.0)]
+    >>> [(r.mesh, r.method) for r in common_cells(rows, ["noisy", "bnf"])]
+    [('a', 'noisy'), ('a', 'bnf')]
+    """
+    def key(row):
+        return (row["mesh"], row["b"]) if isinstance(row, dict) else (row.mesh, row.b)
+
+    have: dict = {}
+    for row in rows:
+        have.setdefault(key(row), set()).add(row["method"] if isinstance(row, dict) else row.method)
+    complete = {k for k, v in have.items() if v >= set(methods)}
+    return [row for row in rows if key(row) in complete]
 
 
 def summarize(rows) -> list[dict]:

@@ -1,8 +1,8 @@
 r"""Network-guided normal filtering: the denoised mesh made at the user's own resolution, steered by the network.
 
 The network sees the mesh resampled on the icosphere; its normal field has the icosphere's resolution. The
-``"guided"`` transfer of :func:`imdnet.pipeline.run` therefore does not copy that field onto the user's mesh: it
-filters the user's *own* face normals, and the network only decides which neighbours belong to the same smooth
+``"guided"`` transfer of :func:`imdnet.pipeline.denoise_mesh` therefore does not copy that field onto the user's mesh:
+it filters the user's *own* face normals, and the network only decides which neighbours belong to the same smooth
 piece (a joint range term on its field, beside the bilateral term on the current normals) and referees the
 result (:func:`refereed_filter`). How strongly to filter follows from the noise measured on the input itself
 (:func:`estimate_noise`, :func:`strength`), and the filter stops once the vertices have moved about that noise.
@@ -31,10 +31,11 @@ import numba as nb
 import numpy as np
 from scipy import sparse
 
-from imdnet.baselines._mesh import check_iterations, check_positive, validate_mesh
+from imdnet.baselines._checks import check_iterations, check_positive
 from imdnet.baselines.guided import _guidance_normals, _patches
 from imdnet.errors import ImdnetError
 from sphparam.mesh import (
+    check_arrays,
     doublearea,
     face_adjacency,
     face_centroids,
@@ -177,7 +178,7 @@ def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
     >>> bool(offset_ratio(*icosphere.icosphere(4)) < 0.01)  # a clean sphere: its curvature cancels
     True
     """
-    V, F = validate_mesh(V, F)
+    V, F = check_arrays(V, F)
     A = vertex_adjacency(F, len(V))
     deg = np.asarray(A.sum(axis=1)).ravel()
     used = deg > 0
@@ -252,7 +253,7 @@ def median_dihedral(V: np.ndarray, F: np.ndarray) -> float:
     >>> round(median_dihedral(*icosphere.icosphere(2)), 1)  # 320 faces on a sphere: about 11° apart
     10.6
     """
-    V, F = validate_mesh(V, F)
+    V, F = check_arrays(V, F)
     i, j = sparse.triu(face_adjacency(F, len(V), "edge"), k=1).nonzero()
     if i.size == 0:
         return 0.0
@@ -372,7 +373,7 @@ def guided_filter(V: np.ndarray, F: np.ndarray, G: np.ndarray, *, sigma_n: float
     >>> bool(np.allclose(out.vertices, V))  # no filtering: the vertex update keeps a mesh at its own normals
     True
     """
-    X, F = validate_mesh(V, F)
+    X, F = check_arrays(V, F, copy=True)
     G = np.asarray(G, dtype=np.float64)
     if G.shape != F.shape:
         raise ImdnetError(f"G must be ({len(F)}, 3), one guidance normal per face, got {G.shape}")

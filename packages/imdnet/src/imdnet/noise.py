@@ -17,43 +17,12 @@ import numbers
 import numpy as np
 
 from imdnet.errors import ImdnetError
-from sphparam.mesh import mean_edge_length, per_vertex_normals
+from sphparam.mesh import check_arrays, mean_edge_length, per_vertex_normals
 
 __all__ = ["NOISE_LEVELS", "gaussian_normal_noise", "impulsive_noise", "tangential_noise"]
 
 #: Noise factors ``b`` of the paper's low / medium / high levels (σ = b · mean edge length).
 NOISE_LEVELS = {"low": 0.1, "medium": 0.2, "high": 0.5}
-
-
-def _validate_mesh(V: object, F: object) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``V`` as C-contiguous ``(n, 3)`` float64 and ``F`` as ``(m, 3)`` int64, after checking them.
-
-    Raises
-    ------
-    TypeError
-        If ``V`` is not a real numeric array or ``F`` is not an integer array.
-    ImdnetError
-        On bad shapes, non-finite coordinates, or face indices outside ``0..n-1``.
-    """
-    if not isinstance(V, np.ndarray):
-        raise TypeError(f"V must be a numpy array, got {type(V).__name__}")
-    if not isinstance(F, np.ndarray):
-        raise TypeError(f"F must be a numpy array, got {type(F).__name__}")
-    if V.dtype == np.bool_ or not (np.issubdtype(V.dtype, np.floating) or np.issubdtype(V.dtype, np.integer)):
-        raise TypeError(f"V must be a real float array, got dtype {V.dtype}")
-    if F.dtype == np.bool_ or not np.issubdtype(F.dtype, np.integer):
-        raise TypeError(f"F must be an integer array, got dtype {F.dtype}")
-    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
-        raise ImdnetError(f"V must be (n, 3) with n > 0, got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0:
-        raise ImdnetError(f"F must be (m, 3) int with m > 0, got {F.shape}")
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    if not np.all(np.isfinite(V)):
-        raise ImdnetError("V must contain only finite coordinates")
-    if F.min() < 0 or F.max() >= V.shape[0]:
-        raise ImdnetError(f"F indices must be in 0..{V.shape[0] - 1}, got range {F.min()}..{F.max()}")
-    return V, F
 
 
 def _validate_b(b: object) -> float:
@@ -93,9 +62,11 @@ def gaussian_normal_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: ob
     Raises
     ------
     TypeError
-        If ``V``/``F`` are not numpy arrays of numeric / integer dtype, or ``b`` is not a number or level name.
-    ImdnetError
-        On bad shapes, non-finite ``V``, out-of-range indices, or a negative / unknown ``b``.
+        If ``V`` is not of a real dtype or ``F`` not of an integer dtype (``sphparam.MeshTypeError``), or ``b`` is
+        not a number or level name.
+    ValueError
+        On bad arrays (``sphparam.MeshTopologyError``: shape, non-finite ``V``, out-of-range indices; the rules of
+        :func:`sphparam.mesh.check_arrays`), or as :class:`~imdnet.ImdnetError` on a negative / unknown ``b``.
 
     Examples
     --------
@@ -106,7 +77,7 @@ def gaussian_normal_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: ob
     >>> W.shape, W.dtype, bool(np.array_equal(W, gaussian_normal_noise(V, F, 0.2, seed=0)))
     ((642, 3), dtype('float64'), True)
     """
-    V, F = _validate_mesh(V, F)
+    V, F = check_arrays(V, F)
     sigma = _validate_b(b) * mean_edge_length(V, F)
     x = np.random.default_rng(seed).normal(0.0, 1.0, size=V.shape[0]) * sigma  # (n,)
     return V + x[:, None] * per_vertex_normals(V, F)
@@ -140,7 +111,7 @@ def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | st
 
     Raises
     ------
-    TypeError, ImdnetError
+    TypeError, ValueError
         As :func:`gaussian_normal_noise`, and if ``fraction`` is not a real number in ``[0, 1]``.
 
     Examples
@@ -152,7 +123,7 @@ def impulsive_noise(V: np.ndarray, F: np.ndarray, fraction: float, b: float | st
     >>> int(np.count_nonzero(np.linalg.norm(W - V, axis=1) > 0))
     64
     """
-    V, F = _validate_mesh(V, F)
+    V, F = check_arrays(V, F)
     if isinstance(fraction, bool) or not isinstance(fraction, numbers.Real):
         raise TypeError(f"fraction must be a real number, got {type(fraction).__name__}")
     if not 0.0 <= fraction <= 1.0:
@@ -192,7 +163,7 @@ def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object 
 
     Raises
     ------
-    TypeError, ImdnetError
+    TypeError, ValueError
         As :func:`gaussian_normal_noise`.
 
     Examples
@@ -205,7 +176,7 @@ def tangential_noise(V: np.ndarray, F: np.ndarray, b: float | str, seed: object 
     >>> bool(radial.max() < 0.02 * np.linalg.norm(D, axis=1).max())
     True
     """
-    V, F = _validate_mesh(V, F)
+    V, F = check_arrays(V, F)
     sigma = _validate_b(b) * mean_edge_length(V, F)
     g = np.random.default_rng(seed).normal(0.0, 1.0, size=V.shape) * sigma  # (n, 3)
     N = per_vertex_normals(V, F)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,12 +13,13 @@ import torch
 from imdnet.errors import ImdnetError
 
 __all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "from_pretrained", "load_default_model",
-           "run", "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
+           "denoise_mesh", "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
 
 #: The shipped default model (see packages/imdnet/MODEL_CARD.md).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetensors"
 
-#: How the network's result goes back to the user's connectivity (see :func:`run`); the first is the default.
+#: How the network's result goes back to the user's connectivity (see :func:`denoise_mesh`); the first is the
+#: default.
 TRANSFERS = ("guided", "normals", "displacement")
 #: Vertex-update iterations per transfer when ``refine`` is not given. For "guided", the cap of an update that
 #: stops early once the vertices barely move (:data:`imdnet.guided.MAX_VERTEX_ITERS`). For "normals", 3:
@@ -95,7 +97,7 @@ def load_default_model(device="cpu", r: int | None = None):
 
 
 def _model(model, device, r):
-    """``run``'s ``model=``: None (the shipped model), a model file (str / Path) or a loaded model."""
+    """``denoise_mesh``'s ``model=``: None (the shipped model), a model file (str / Path) or a loaded model."""
     if model is None:
         return load_default_model(device, r)[0]
     if isinstance(model, (str, Path)):
@@ -128,6 +130,7 @@ def _mesh(V, F, model):
 
 
 def _trimesh(V, F):
+    """``(V, F)`` as an unprocessed ``trimesh.Trimesh`` (vertices and faces exactly as given)."""
     import trimesh
 
     return trimesh.Trimesh(vertices=np.asarray(V, dtype=np.float64), faces=np.asarray(F, dtype=np.int64),
@@ -148,7 +151,10 @@ def _at_level(model, info, r):
 
 @dataclass
 class DenoiseResult:
-    """Everything a denoising run produced.
+    """Everything :func:`denoise_mesh` produced: the result, the intermediate meshes and the report.
+
+    ``n`` is the user's vertex count, ``n'`` that of the validated input (welded, unreferenced vertices dropped),
+    ``N_v = 10·4^r + 2`` that of the icosphere ``I_r``.
 
     Attributes
     ----------
@@ -158,22 +164,43 @@ class DenoiseResult:
     faces : (m, 3) int64 array
         The user's faces.
     icosphere_vertices : (N_v, 3) float64 array
-        The network's output on the icosphere (atlas order).
+        The network's output on the icosphere (atlas order), in the user's coordinates.
     icosphere_faces : (20·4^r, 3) int64 array
+        The faces of ``I_r`` (:func:`icosphere.icosphere`), the connectivity of ``icosphere_vertices`` and
+        ``remeshed``.
     remeshed : (N_v, 3) float64 array
-        The noisy remeshing the network saw.
+        The noisy remeshing the network saw, in the user's coordinates.
+    r : int
+        The icosphere level the network ran at (the model's, or the ``r`` given).
     seconds : dict
-        Wall time per stage.
+        Wall time per stage: ``validate`` (the model's loading included), ``parametrize``, ``remesh``,
+        ``network``, ``transfer`` and ``check``.
+    notes : list of str
+        Human-readable account of what was changed or found (an inward orientation flipped, a filter the
+        referee weakened, a result that failed the fidelity check ...); empty when there is nothing to say.
+    remeshing : sphparam.remesh.Remeshing
+        The remesh operator of the validated input onto ``I_r``, in the normalised coordinates
+        ``(V - centre) / scale`` (:meth:`icosphere_of` applies it to other positions).
+    vertex_map : (n,) int64 array
+        The index of each user vertex in the validated input (-1 for a vertex that validation dropped).
+    centre : (3,) float64 array
+        The centre of the validated input's bounding box.
+    scale : float
+        The diagonal of that bounding box: the network, the parametrization and the transfer work on
+        ``(V - centre) / scale``.
     parametrization : (n', 3) float64 array
-        The spherical map of the validated input (pass it back as ``run(..., parametrization=)`` to denoise the
-        same input again, e.g. with another transfer, without parametrizing it again).
+        The spherical map of the validated input (pass it back as ``denoise_mesh(..., parametrization=)`` to
+        denoise the same input again, e.g. with another transfer, without parametrizing it again).
     transfer : str
-        The transfer used (see :func:`run`).
+        The transfer used (see :func:`denoise_mesh`).
     refine : int
         The vertex-update iterations used (``DEFAULT_REFINE[transfer]`` when none were given; with "guided"
         the cap of an update that stops early).
+    validated_faces : (m', 3) int64 array
+        The faces of the validated input (indexing ``parametrization``).
     noise_estimate : float or None
-        With "guided": the noise level b measured on the input (:func:`imdnet.guided.estimate_noise`).
+        With "guided": the noise level b measured on the input (:func:`imdnet.guided.estimate_noise`); None with
+        the other transfers.
     filter : dict or None
         With "guided": the filter parameters (:func:`imdnet.guided.strength`'s for ``b``, the noise level they
         were chosen for, and the overrides; ``content``, the kind of surface they were chosen for, "crease" or
@@ -182,15 +209,23 @@ class DenoiseResult:
         ``residual`` (the vertices' RMS displacement along the normals / the estimated noise) and ``refused``
         (the referee kept a weaker filter: one round, ``normal_iters`` iterations, no polish); ``seconds``, the
         filter's own wall time (part of the "transfer" stage, which also holds the noise estimate and the
-        guidance).
-    validated_faces : (m', 3) int64 array
-        The faces of the validated input (indexing ``parametrization``).
+        guidance). None with the other transfers.
     fidelity : dict
         Whether the result may be trusted (:func:`imdnet.fidelity.fidelity` of the validated input and its result,
         in the input's units, plus ``b``, the noise level the bound was derived from): ``ok``, ``problem``, the
         faces turned over and the largest displacement with their limits. The check only reads the result; when
         it fails, ``notes`` says so and the result is returned as it is (flagged, not refused: ``imd denoise``
         refuses to write it).
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(3)
+    >>> res = denoise_mesh(V * 1.5, F, r=4)
+    >>> res.vertices.shape, res.icosphere_vertices.shape, res.r, res.transfer, sorted(res.seconds)
+    ((642, 3), (2562, 3), 4, 'guided', ['check', 'network', 'parametrize', 'remesh', 'transfer', 'validate'])
+    >>> bool(np.allclose(res.remeshing.vertices * res.scale + res.centre, res.remeshed))
+    True
     """
 
     vertices: np.ndarray
@@ -224,9 +259,9 @@ class DenoiseResult:
         Examples
         --------
         >>> import icosphere
-        >>> from imdnet.pipeline import run
+        >>> from imdnet.pipeline import denoise_mesh
         >>> V, F = icosphere.icosphere(3)
-        >>> res = run(V * 1.5, F, r=4)
+        >>> res = denoise_mesh(V * 1.5, F, r=4)
         >>> res.to_trimesh().vertices.shape, res.to_trimesh("icosphere").faces.shape
         ((642, 3), (5120, 3))
         """
@@ -253,7 +288,7 @@ class DenoiseResult:
         """Unit face normals of the user's mesh with other vertex positions (e.g. the clean ground truth) at the
         point corresponding to each icosphere face.
 
-        The correspondence is the run's spherical map: icosphere face ``t`` corresponds to the input face whose
+        The correspondence is the result's spherical map: icosphere face ``t`` corresponds to the input face whose
         spherical image contains the spherical centroid of ``t``'s three icosphere vertices, and gets that face's
         normal under ``V_other``. Unlike :meth:`icosphere_of` (the paper's protocol) this compares with the
         surface itself, not with its resampling, which aliases parts the icosphere samples coarsely (thin limbs
@@ -292,11 +327,16 @@ def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations:
                          iterations, movable)
 
 
-def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="cpu", transfer: str = "guided",
-        refine: int | None = None, strength="auto", sigma_n: float | None = None, sigma_g: float | None = None,
-        sigma_p: float | None = None, normal_iters: int | None = None, progress=None,
-        parametrization: np.ndarray | None = None) -> DenoiseResult:
-    """The full pipeline; :func:`denoise` and :func:`denoise_icosphere` return parts of its result.
+def denoise_mesh(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="cpu",
+                 transfer: str = "guided", refine: int | None = None, strength="auto", sigma_n: float | None = None,
+                 sigma_g: float | None = None, sigma_p: float | None = None, normal_iters: int | None = None,
+                 progress=None, parametrization: np.ndarray | None = None) -> DenoiseResult:
+    """Denoise a closed genus-0 mesh and return everything the pipeline made (:class:`DenoiseResult`).
+
+    The stages: validate the mesh (an inward orientation is flipped), normalise it to bounding-box centre 0 and
+    diagonal 1, map it onto the unit sphere (the spherical map the model was trained with), remesh it onto the
+    icosphere ``I_r``, one network pass, back to the user's connectivity, check the result. :func:`denoise` and
+    :func:`denoise_icosphere` return parts of this result.
 
     Back to the original connectivity (``transfer``), all through the *denoised normal field*: the network
     output's vertex normals on the icosphere, read at each input face's spherical image.
@@ -336,7 +376,7 @@ def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="c
     V : (n, 3) float array, or a mesh with ``.vertices`` and ``.faces`` (``trimesh.Trimesh``)
     F : (m, 3) int array
         A closed genus-0 triangle mesh (validated here; an inward orientation is fixed). Omitted when ``V`` is
-        a mesh (then ``run(mesh, model)`` passes the model second).
+        a mesh (then ``denoise_mesh(mesh, model)`` passes the model second).
     model : IMDNet, str or Path, optional
         A loaded model or a model file (:func:`from_pretrained`); defaults to the shipped model.
     r : int, optional
@@ -362,107 +402,179 @@ def run(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="c
         A spherical map of the *validated* mesh (``sphparam.validate_mesh(V, F, orient=True)``'s vertices,
         e.g. shared between several methods by a benchmark); skips the parametrization stage. It is checked
         for shape and unit norm, not for bijectivity.
+
+    Returns
+    -------
+    result : DenoiseResult
+        The denoised vertices in the user's indexing (``result.vertices``, for the user's ``faces``), the
+        network's output on the icosphere, the intermediate meshes, the notes and the fidelity check.
+
+    Raises
+    ------
+    ImdnetError
+        An unknown ``transfer``, a bad ``refine``, ``strength`` or filter override (or one given to a transfer
+        other than "guided"), or a ``parametrization`` of the wrong shape.
+    sphparam.MeshTopologyError
+        The mesh is not a single closed manifold of genus 0 (the message says which test failed).
+    ModelFileError
+        A model file that is missing or cannot be read.
+
+    Examples
+    --------
+    >>> import icosphere
+    >>> V, F = icosphere.icosphere(3)
+    >>> res = denoise_mesh(V * 2.0, F, r=4, transfer="normals")
+    >>> res.vertices.shape, res.refine, res.fidelity["ok"]
+    ((642, 3), 3, True)
+    >>> again = denoise_mesh(V * 2.0, F, r=4, parametrization=res.parametrization)  # no second parametrization
+    >>> again.transfer, again.noise_estimate is not None
+    ('guided', True)
     """
-    import sphparam
     from sphparam.remesh import remesh
 
     V, F, model, _ = _mesh(V, F, model)
-    if transfer not in TRANSFERS:
-        raise ImdnetError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
-    refine = DEFAULT_REFINE[transfer] if refine is None else refine
-    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 0:
-        raise ImdnetError(f"refine must be a non-negative integer, got {refine!r}")
-    guided = _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
+    refine, guided = _check_options(transfer, refine, strength, sigma_n, sigma_g, sigma_p, normal_iters)
     times: dict = {}
     notes: list = []
     report = progress or (lambda stage, frac: None)
-    t = time.perf_counter()
-    V_in = np.asarray(V, dtype=np.float64)
-    F_in = np.asarray(F)
-    Vc, Fc, fixes = sphparam.validate_mesh(V_in, F_in, orient=True)
-    if fixes.get("flipped"):
-        notes.append("the mesh was oriented inwards; it was processed with flipped faces")
-    model = _model(model, device, r).to(device).eval()
-    times["validate"] = time.perf_counter() - t
-    report("validate", 1.0)
-    t = time.perf_counter()
-    lo, hi = Vc.min(axis=0), Vc.max(axis=0)
-    centre, scale = (lo + hi) / 2, np.linalg.norm(hi - lo)
-    Vn = (Vc - centre) / scale
-    if parametrization is None:  # the map the model was trained with (its metadata)
-        from imdnet.checkpoint import model_parametrization
-
-        S = sphparam.parametrize(Vn, Fc, method=model_parametrization(model), seed=seed,
-                                 progress=lambda st, fr: report(f"parametrize ({st})", fr))
-    else:
-        S = np.asarray(parametrization, dtype=np.float64)
-        if S.shape != Vc.shape or not np.all(np.abs(np.linalg.norm(S, axis=1) - 1.0) < 1e-6):
-            raise ImdnetError(f"parametrization must be ({len(Vc)}, 3) unit vectors (one per validated vertex), "
-                              f"got shape {S.shape}")
-    times["parametrize"] = time.perf_counter() - t
-    t = time.perf_counter()
-    rm = remesh(Vn, Fc, S, model.r)
-    times["remesh"] = time.perf_counter() - t
-    report("remesh", 1.0)
-    t = time.perf_counter()
-    with torch.no_grad():
-        x = torch.as_tensor(rm.vertices, dtype=torch.float32, device=device)[None]
-        y = model(x)[0].double().cpu().numpy()
-    times["network"] = time.perf_counter() - t
-    report("network", 1.0)
-    t = time.perf_counter()
-    noise, params = None, None
-    if transfer == "guided":
-        from imdnet.guided import adaptive_filter, estimate_noise, face_guidance
-        from sphparam.mesh import per_vertex_normals
-
-        noise = estimate_noise(Vn, Fc)
-        b = noise if guided["strength"] == "auto" else guided["strength"]
-        G = face_guidance(S, Fc, rm.r, per_vertex_normals(y, rm.faces))
-        t_filter = time.perf_counter()
-        filtered, params = adaptive_filter(Vn, Fc, G, b, max_vertex_iters=refine, **guided["overrides"])
-        t_filter = time.perf_counter() - t_filter
-        out_clean = filtered.vertices
-        if filtered.refused:
-            notes.append(f"the filter set for b = {b:.3f} moved the normals away from the network's field; "
-                         f"{filtered.normal_iters} normal iterations kept (a coarse tessellation or fine detail "
-                         "reads as noise: check the result)")
-        elif b > 0 and filtered.residual > 1.5 * min(params["stop"], 1.0):
-            notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
-                         "check the result")
-        params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],
-                  "normal_iters": filtered.normal_iters, "residual": filtered.residual, "refused": filtered.refused,
-                  "seconds": t_filter}
-    elif transfer == "normals":
-        out_clean = Vn.copy()
-    else:
-        out_clean = Vn + (y - rm.vertices)[rm.cell_of]
-    if refine > 0 and transfer != "guided":
-        from sphparam.mesh import per_vertex_normals
-        from sphparam.transfer import transfer_back
-
-        centroids = S[Fc].mean(axis=1)
-        centroids /= np.linalg.norm(centroids, axis=1, keepdims=True)
-        target = transfer_back(rm, centroids, per_vertex_normals(y, rm.faces))
-        target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
-        # "displacement": vertices alone in their cell already sit exactly where the network put their sample
-        movable = None if transfer == "normals" else rm.cell_count[rm.cell_of] > 1
-        out_clean = fit_to_normals(out_clean, Fc, target, refine, movable=movable)
-    vmap = fixes["vertex_map"]
-    out = V_in.copy()
-    kept = vmap >= 0
-    out[kept] = out_clean[vmap[kept]] * scale + centre
-    times["transfer"] = time.perf_counter() - t
-    report("transfer", 1.0)
-    t = time.perf_counter()
-    trust = _fidelity(Vc, out_clean * scale + centre, Fc, Vn, noise, notes)
-    times["check"] = time.perf_counter() - t
+    with _stage(times, "validate", report):
+        V_in, F_in = np.asarray(V, dtype=np.float64), np.asarray(F)
+        Vc, Fc, fixes = _validated(V_in, F_in, notes)
+        model = _model(model, device, r).to(device).eval()
+    with _stage(times, "parametrize"):
+        centre, scale = _bbox(Vc)
+        Vn = (Vc - centre) / scale
+        S = _spherical_map(Vn, Fc, model, seed, parametrization, report)
+    with _stage(times, "remesh", report):
+        rm = remesh(Vn, Fc, S, model.r)
+    with _stage(times, "network", report):
+        y = _network(model, rm.vertices, device)
+    with _stage(times, "transfer", report):
+        if transfer == "guided":
+            out_clean, noise, params = _guided_transfer(Vn, Fc, S, rm, y, refine, guided, notes)
+        else:
+            out_clean, noise, params = _field_transfer(Vn, Fc, S, rm, y, transfer, refine), None, None
+        vmap = fixes["vertex_map"]
+        out = _to_user(V_in, out_clean, vmap, centre, scale)
+    with _stage(times, "check"):
+        trust = _fidelity(Vc, out_clean * scale + centre, Fc, Vn, noise, notes)
     return DenoiseResult(vertices=out, faces=F_in.astype(np.int64), icosphere_vertices=y * scale + centre,
                          icosphere_faces=rm.faces, remeshed=rm.vertices * scale + centre, r=model.r, seconds=times,
                          notes=notes, remeshing=rm, vertex_map=vmap, centre=centre, scale=float(scale),
                          parametrization=S, transfer=transfer, refine=int(refine),
                          validated_faces=np.asarray(Fc, dtype=np.int64), noise_estimate=noise, filter=params,
                          fidelity=trust)
+
+
+@contextmanager
+def _stage(times: dict, name: str, report=None):
+    """Time one stage of :func:`denoise_mesh` into ``times[name]``; then ``report(name, 1.0)`` if given."""
+    t = time.perf_counter()
+    yield
+    times[name] = time.perf_counter() - t
+    if report is not None:
+        report(name, 1.0)
+
+
+def _check_options(transfer, refine, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> tuple[int, dict]:
+    """Check :func:`denoise_mesh`'s options before the slow stages: the refine count used and the guided settings."""
+    if transfer not in TRANSFERS:
+        raise ImdnetError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
+    refine = DEFAULT_REFINE[transfer] if refine is None else refine
+    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 0:
+        raise ImdnetError(f"refine must be a non-negative integer, got {refine!r}")
+    return refine, _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters)
+
+
+def _validated(V_in: np.ndarray, F_in: np.ndarray, notes: list) -> tuple[np.ndarray, np.ndarray, dict]:
+    """``sphparam.validate_mesh(V, F, orient=True)`` of the user's mesh, with a note when it was flipped."""
+    import sphparam
+
+    Vc, Fc, fixes = sphparam.validate_mesh(V_in, F_in, orient=True)
+    if fixes.get("flipped"):
+        notes.append("the mesh was oriented inwards; it was processed with flipped faces")
+    return Vc, Fc, fixes
+
+
+def _bbox(V: np.ndarray) -> tuple[np.ndarray, np.floating]:
+    """The centre and the diagonal of the bounding box of ``V``: the pipeline works on ``(V - centre) / scale``."""
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    return (lo + hi) / 2, np.linalg.norm(hi - lo)
+
+
+def _spherical_map(Vn, Fc, model, seed, parametrization, report) -> np.ndarray:
+    """The spherical map of the normalised input: the one given (checked for shape and unit norm), else the map
+    the model was trained with (its metadata)."""
+    if parametrization is None:
+        import sphparam
+        from imdnet.checkpoint import model_parametrization
+
+        return sphparam.parametrize(Vn, Fc, method=model_parametrization(model), seed=seed,
+                                    progress=lambda st, fr: report(f"parametrize ({st})", fr))
+    S = np.asarray(parametrization, dtype=np.float64)
+    if S.shape != Vn.shape or not np.all(np.abs(np.linalg.norm(S, axis=1) - 1.0) < 1e-6):
+        raise ImdnetError(f"parametrization must be ({len(Vn)}, 3) unit vectors (one per validated vertex), "
+                          f"got shape {S.shape}")
+    return S
+
+
+def _network(model, X: np.ndarray, device) -> np.ndarray:
+    """One network pass on the remeshed positions ``X``, (N_v, 3), in float32: its output, (N_v, 3) float64."""
+    with torch.no_grad():
+        x = torch.as_tensor(X, dtype=torch.float32, device=device)[None]
+        return model(x)[0].double().cpu().numpy()
+
+
+def _guided_transfer(Vn, Fc, S, rm, y, refine, guided, notes) -> tuple[np.ndarray, float, dict]:
+    """The "guided" transfer: the input's normals filtered with the network's field as guidance, the vertices moved
+    to them; returns the vertices, the noise level measured on the input and the filter's parameters."""
+    from imdnet.guided import adaptive_filter, estimate_noise, face_guidance
+    from sphparam.mesh import per_vertex_normals
+
+    noise = estimate_noise(Vn, Fc)
+    b = noise if guided["strength"] == "auto" else guided["strength"]
+    G = face_guidance(S, Fc, rm.r, per_vertex_normals(y, rm.faces))
+    t_filter = time.perf_counter()
+    filtered, params = adaptive_filter(Vn, Fc, G, b, max_vertex_iters=refine, **guided["overrides"])
+    t_filter = time.perf_counter() - t_filter
+    if filtered.refused:
+        notes.append(f"the filter set for b = {b:.3f} moved the normals away from the network's field; "
+                     f"{filtered.normal_iters} normal iterations kept (a coarse tessellation or fine detail "
+                     "reads as noise: check the result)")
+    elif b > 0 and filtered.residual > 1.5 * min(params["stop"], 1.0):
+        notes.append(f"the filter moved the vertices {filtered.residual:.2f}× the estimated noise (b = {b:.3f}); "
+                     "check the result")
+    params = {"b": float(b), **params, "normal_iters_max": params["normal_iters"],
+              "normal_iters": filtered.normal_iters, "residual": filtered.residual, "refused": filtered.refused,
+              "seconds": t_filter}
+    return filtered.vertices, noise, params
+
+
+def _field_transfer(Vn, Fc, S, rm, y, transfer, refine) -> np.ndarray:
+    """The "normals" and "displacement" transfers: the input's vertices (moved by their cells' displacements for
+    "displacement"), then ``refine`` vertex-update iterations towards the network's normal field."""
+    out = Vn.copy() if transfer == "normals" else Vn + (y - rm.vertices)[rm.cell_of]
+    if refine == 0:
+        return out
+    from sphparam.mesh import per_vertex_normals
+    from sphparam.transfer import transfer_back
+
+    centroids = S[Fc].mean(axis=1)
+    centroids /= np.linalg.norm(centroids, axis=1, keepdims=True)
+    target = transfer_back(rm, centroids, per_vertex_normals(y, rm.faces))
+    target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
+    # "displacement": vertices alone in their cell already sit exactly where the network put their sample
+    movable = None if transfer == "normals" else rm.cell_count[rm.cell_of] > 1
+    return fit_to_normals(out, Fc, target, refine, movable=movable)
+
+
+def _to_user(V_in, out_clean, vmap, centre, scale) -> np.ndarray:
+    """The user's vertices, (n, 3): those validation kept at their denoised positions (back in the user's
+    coordinates), the others unchanged."""
+    out = V_in.copy()
+    kept = vmap >= 0
+    out[kept] = out_clean[vmap[kept]] * scale + centre
+    return out
 
 
 def _fidelity(Vc, V_out, Fc, Vn, noise, notes) -> dict:
@@ -486,7 +598,7 @@ def _fidelity(Vc, V_out, Fc, Vn, noise, notes) -> dict:
 
 def _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters) -> dict:
     """Check the "guided" transfer's options (before the slow stages); raise if they are given to another."""
-    from imdnet.baselines._mesh import check_iterations, check_positive
+    from imdnet.baselines._checks import check_iterations, check_positive
 
     overrides = {k: v for k, v in (("sigma_n", sigma_n), ("sigma_g", sigma_g), ("sigma_p", sigma_p),
                                    ("normal_iters", normal_iters)) if v is not None}
@@ -515,8 +627,8 @@ def _guided_settings(transfer, strength, sigma_n, sigma_g, sigma_p, normal_iters
 def denoise(V, F=None, model=None, **kwargs):
     """Denoise a closed genus-0 mesh and return its vertices in the user's own connectivity.
 
-    See :func:`run` for the pipeline and the keyword arguments (:func:`run` returns everything, with
-    ``DenoiseResult.to_trimesh()``).
+    See :func:`denoise_mesh` for the pipeline and the keyword arguments (:func:`denoise_mesh` returns everything,
+    with ``DenoiseResult.to_trimesh()``).
 
     Parameters
     ----------
@@ -542,7 +654,7 @@ def denoise(V, F=None, model=None, **kwargs):
     (1280, 3)
     """
     V, F, model, is_mesh = _mesh(V, F, model)
-    res = run(V, F, model, **kwargs)
+    res = denoise_mesh(V, F, model, **kwargs)
     return res.to_trimesh() if is_mesh else res.vertices
 
 
@@ -558,5 +670,5 @@ def denoise_icosphere(V, F=None, model=None, **kwargs):
     [(2562, 3), (5120, 3)]
     """
     V, F, model, is_mesh = _mesh(V, F, model)
-    res = run(V, F, model, **kwargs)
+    res = denoise_mesh(V, F, model, **kwargs)
     return res.to_trimesh("icosphere") if is_mesh else (res.icosphere_vertices, res.icosphere_faces)

@@ -134,6 +134,7 @@ class TrainConfig:
 
 
 def _check_choice(name: str, value, choices: tuple) -> None:
+    """Raise :class:`ImdnetError` unless ``value`` is one of ``choices`` (saying so when it is a removed value)."""
     if value in choices:
         return
     if value in _REMOVED.get(name, ()):
@@ -143,6 +144,7 @@ def _check_choice(name: str, value, choices: tuple) -> None:
 
 
 def _integer(name: str, value, low: int) -> int:
+    """``value`` as an int, checked to be an integer (not a bool) ``>= low``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise ImdnetError(f"{name} must be an integer, got {value!r}")
     if value < low:
@@ -151,6 +153,7 @@ def _integer(name: str, value, low: int) -> int:
 
 
 def _real(name: str, value, low: float, strict: bool = False) -> float:
+    """``value`` as a float, checked to be a finite number ``>= low`` (``> low`` when ``strict``)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ImdnetError(f"{name} must be a number, got {value!r}")
     value = float(value)
@@ -162,6 +165,7 @@ def _real(name: str, value, low: float, strict: bool = False) -> float:
 
 
 def _dataset_files(cfg: TrainConfig) -> list[Path]:
+    """The dataset's shape files that the run uses (``cfg.shapes``, or all of them; at least two)."""
     folder = Path(cfg.data)
     manifest = folder / "manifest.json"
     if not manifest.is_file():
@@ -192,6 +196,7 @@ def _split(cfg: TrainConfig, names: list) -> tuple[list, list]:
 
 
 def _dist():
+    """``(world size, rank)``, joining the process group when started by torchrun with several processes."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not torch.distributed.is_initialized():
         backend = "nccl" if torch.cuda.is_available() and os.environ.get("IMD_DDP_BACKEND") != "gloo" else "gloo"
@@ -201,10 +206,12 @@ def _dist():
 
 
 def _batches(order: np.ndarray, batch_size: int):
+    """``order`` cut into consecutive batches of ``batch_size`` (the last one may be shorter)."""
     return [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
 
 
 def _collate(ds: DenoisingSamples, idx, device):
+    """The samples ``idx`` stacked: noisy and clean positions on ``device``, ``(B, N_v, 3)``, and their noise levels."""
     items = [ds[int(i)] for i in idx]
     noisy = torch.stack([a for a, _, _ in items]).to(device)
     clean = torch.stack([b for _, b, _ in items]).to(device)
@@ -299,7 +306,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     ----------
     cfg : TrainConfig
         Checked when it was made. The spherical map of the dataset's shapes is recorded in every model file
-        written (``info["parametrization"]``, what :func:`imdnet.pipeline.run` parametrizes its input with).
+        written (``info["parametrization"]``, what :func:`imdnet.pipeline.denoise_mesh` parametrizes its input with).
     resume : bool
         Continue from ``cfg.out/last`` if it exists.
     progress : callable, optional
@@ -320,27 +327,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     device = torch.device(cfg.device)
     out = Path(cfg.out)
     if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        if resume:  # a run killed inside an atomic write leaves its temporary file (".NAME.XXXX.tmp") behind
-            for stale in out.rglob(".*.tmp"):
-                stale.unlink(missing_ok=True)
-    by_name = {f.stem: f for f in files}
-    train_ds = DenoisingSamples([by_name[n] for n in train_names], cfg.r, cfg.noise_levels, cfg.samples_per_shape,
-                                cfg.seed, cfg.rotate, param_source=cfg.param_source)
-    val_ds = DenoisingSamples([by_name[n] for n in val_names], cfg.r, cfg.noise_levels, cfg.val_samples_per_shape,
-                              cfg.seed + 1_000_003, True, fixed=True, param_source=cfg.param_source) \
-        if val_names else None
-    parametrization = _parametrization(train_ds, val_ds)
+        _prepare_out(out, resume)
+    train_ds, val_ds = _sample_sets(cfg, files, train_names, val_names)
+    meta = {"train_shapes": train_names, "val_shapes": val_names, "parametrization": _parametrization(train_ds, val_ds)}
     torch.manual_seed(cfg.seed)
     model = cfg.model().to(device)
-    steps_before = 0  # the optimizer steps of the --init model (and of the models it started from)
-    if cfg.init:
-        init_val, steps_before = _init_from(model, cfg)
-        held_out = sorted(set(init_val) & set(train_names))
-        if held_out and not cfg.val_shapes:
-            warnings.warn(f"--init {cfg.init}: {len(held_out)} of its validation shapes are training shapes of "
-                          f"this run ({', '.join(held_out[:5])}{', ...' if len(held_out) > 5 else ''}): pass "
-                          f"--val-shapes to keep them held out", stacklevel=2)
+    steps_before = _initial_weights(model, cfg, train_names)  # the optimizer steps of the --init model (and before)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda"
@@ -351,27 +343,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
     state = {"epoch": -1, "step": 0, "best_val": math.inf, "history": [], "config": asdict(cfg),
              "train_shapes": train_names, "val_shapes": val_names, "seconds": 0.0}
     if resume and (out / "last" / "state.json").is_file():
-        saved_state = json.loads((out / "last" / "state.json").read_text())
-        saved = saved_state["config"]
-        if saved.get("features", "positions") != "positions":  # a removed option (docs/experiments.md)
-            raise ImdnetError(f"{out}: the checkpoint was trained with features={saved['features']}, an input "
-                              "option that was removed (only the positions remain); start a new --out")
-        was = (saved.get("r"), list(saved.get("widths", [])))
-        if was != (cfg.r, list(cfg.widths)):
-            raise ImdnetError(f"{out}: the checkpoint was trained with r={was[0]}, widths={was[1]}; start a new "
-                              f"--out or use the same settings")
-        if saved_state.get("val_shapes", val_names) != val_names:
-            raise ImdnetError(f"{out}: the checkpoint validated on {saved_state['val_shapes']}, this run would on "
-                             f"{val_names}; start a new --out or use the same shapes")
-        state = load_checkpoint(out / "last", model, opt)
+        state = _resumed(out, cfg, val_names, model, opt)
     scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
     for epoch in range(state["epoch"] + 1, cfg.epochs):
         t0 = time.perf_counter()
-        train_ds.set_epoch(epoch)
-        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train_ds))
-        batches = _batches(order, cfg.batch_size * world)
-        if cfg.max_steps_per_epoch:
-            batches = batches[: cfg.max_steps_per_epoch]
+        batches = _epoch_batches(train_ds, cfg, epoch, world)
         model.train()
         losses = []
         for step, idx in enumerate(batches):
@@ -380,21 +356,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
             if len(mine) == 0:
                 continue
             noisy, clean, _ = _collate(train_ds, mine, device)
-            opt.zero_grad(set_to_none=True)
-            with torch.autocast(device.type, enabled=scaler is not None):
-                pred = net(noisy)
-            loss = _weighted_loss(pred.float(), noisy, clean, topo, cfg)
-            if not torch.isfinite(loss):
-                raise TrainingError(f"non-finite training loss at epoch {epoch}, step {step}: the run diverged; "
-                                    f"lower the learning rate (lr={cfg.lr:g}, --lr) or check the dataset")
-            if scaler is not None:
-                scaler.scale(loss * cfg.loss_scale).backward()
-                scaler.step(opt)
-                scaler.update()
-            else:
-                (loss * cfg.loss_scale).backward()
-                opt.step()
-            losses.append(loss.item())
+            losses.append(_step(net, opt, scaler, noisy, clean, topo, cfg, device, epoch, step))
             state["step"] += 1
             if progress and rank == 0:
                 progress({"epoch": epoch, "step": step + 1, "steps": len(batches), "loss": losses[-1],
@@ -406,19 +368,104 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         state["history"].append({"epoch": epoch, "train_loss": float(np.mean(losses)) if losses else None,
                                  "val": val, "seconds": time.perf_counter() - t0})
         if rank == 0:
-            improved = val is not None and val["loss"] < state["best_val"]
-            info = {"epoch": epoch, "steps": steps_before + state["step"], "val": val, "config": asdict(cfg),
-                    "train_shapes": train_names, "val_shapes": val_names, "parametrization": parametrization}
-            if improved:
-                state["best_val"] = val["loss"]
-                state["best_epoch"] = epoch
-                save_model(out / "best.safetensors", model, info)
-            if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
-                (out / "epochs").mkdir(exist_ok=True)
-                save_model(out / "epochs" / f"epoch_{epoch:04d}.safetensors", model, info)
-            save_checkpoint(out / "last", model, opt, state)
+            _save_epoch(out, model, opt, state, cfg, val, steps_before, meta)
             if progress:
                 progress({"epoch": epoch, "val": val, "train_loss": state["history"][-1]["train_loss"]})
     if world > 1:
         torch.distributed.barrier()
     return state
+
+
+def _prepare_out(out: Path, resume: bool) -> None:
+    """Create the run folder; on resume, remove the temporary files (``.NAME.XXXX.tmp``) of a killed run."""
+    out.mkdir(parents=True, exist_ok=True)
+    if resume:  # a run killed inside an atomic write leaves its temporary file behind
+        for stale in out.rglob(".*.tmp"):
+            stale.unlink(missing_ok=True)
+
+
+def _sample_sets(cfg: TrainConfig, files: list, train_names: list, val_names: list):
+    """The training samples and the fixed validation samples (None without validation shapes)."""
+    by_name = {f.stem: f for f in files}
+    train_ds = DenoisingSamples([by_name[n] for n in train_names], cfg.r, cfg.noise_levels, cfg.samples_per_shape,
+                                cfg.seed, cfg.rotate, param_source=cfg.param_source)
+    val_ds = DenoisingSamples([by_name[n] for n in val_names], cfg.r, cfg.noise_levels, cfg.val_samples_per_shape,
+                              cfg.seed + 1_000_003, True, fixed=True, param_source=cfg.param_source) \
+        if val_names else None
+    return train_ds, val_ds
+
+
+def _initial_weights(model: IMDNet, cfg: TrainConfig, train_names: list) -> int:
+    """Load ``cfg.init``'s weights, if any, warning when its validation shapes train here; returns its steps (or 0)."""
+    if not cfg.init:
+        return 0
+    init_val, steps_before = _init_from(model, cfg)
+    held_out = sorted(set(init_val) & set(train_names))
+    if held_out and not cfg.val_shapes:
+        warnings.warn(f"--init {cfg.init}: {len(held_out)} of its validation shapes are training shapes of "
+                      f"this run ({', '.join(held_out[:5])}{', ...' if len(held_out) > 5 else ''}): pass "
+                      f"--val-shapes to keep them held out", stacklevel=3)
+    return steps_before
+
+
+def _resumed(out: Path, cfg: TrainConfig, val_names: list, model: IMDNet, opt) -> dict:
+    """The state of the run in ``out/last``, its model and optimizer loaded; refused when its settings differ."""
+    saved_state = json.loads((out / "last" / "state.json").read_text())
+    saved = saved_state["config"]
+    if saved.get("features", "positions") != "positions":  # a removed option (docs/experiments.md)
+        raise ImdnetError(f"{out}: the checkpoint was trained with features={saved['features']}, an input "
+                          "option that was removed (only the positions remain); start a new --out")
+    was = (saved.get("r"), list(saved.get("widths", [])))
+    if was != (cfg.r, list(cfg.widths)):
+        raise ImdnetError(f"{out}: the checkpoint was trained with r={was[0]}, widths={was[1]}; start a new "
+                          f"--out or use the same settings")
+    if saved_state.get("val_shapes", val_names) != val_names:
+        raise ImdnetError(f"{out}: the checkpoint validated on {saved_state['val_shapes']}, this run would on "
+                          f"{val_names}; start a new --out or use the same shapes")
+    return load_checkpoint(out / "last", model, opt)
+
+
+def _epoch_batches(ds: DenoisingSamples, cfg: TrainConfig, epoch: int, world: int) -> list:
+    """The sample indices of each step of ``epoch`` (all processes together), derived from ``(seed, epoch)``."""
+    ds.set_epoch(epoch)
+    order = np.random.default_rng([cfg.seed, epoch]).permutation(len(ds))
+    batches = _batches(order, cfg.batch_size * world)
+    if cfg.max_steps_per_epoch:
+        batches = batches[: cfg.max_steps_per_epoch]
+    return batches
+
+
+def _step(net, opt, scaler, noisy, clean, topo, cfg: TrainConfig, device, epoch: int, step: int) -> float:
+    """One optimizer step on a batch; returns its training loss (unscaled), raises when it is not finite."""
+    opt.zero_grad(set_to_none=True)
+    with torch.autocast(device.type, enabled=scaler is not None):
+        pred = net(noisy)
+    loss = _weighted_loss(pred.float(), noisy, clean, topo, cfg)
+    if not torch.isfinite(loss):
+        raise TrainingError(f"non-finite training loss at epoch {epoch}, step {step}: the run diverged; "
+                            f"lower the learning rate (lr={cfg.lr:g}, --lr) or check the dataset")
+    if scaler is not None:
+        scaler.scale(loss * cfg.loss_scale).backward()
+        scaler.step(opt)
+        scaler.update()
+    else:
+        (loss * cfg.loss_scale).backward()
+        opt.step()
+    return loss.item()
+
+
+def _save_epoch(out: Path, model: IMDNet, opt, state: dict, cfg: TrainConfig, val, steps_before: int,
+                meta: dict) -> None:
+    """Write an epoch's files: ``best.safetensors`` when the validation loss improved, the snapshot when one is
+    due, then ``last/`` (``state`` records the best epoch)."""
+    epoch = state["epoch"]
+    improved = val is not None and val["loss"] < state["best_val"]
+    info = {"epoch": epoch, "steps": steps_before + state["step"], "val": val, "config": asdict(cfg), **meta}
+    if improved:
+        state["best_val"] = val["loss"]
+        state["best_epoch"] = epoch
+        save_model(out / "best.safetensors", model, info)
+    if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
+        (out / "epochs").mkdir(exist_ok=True)
+        save_model(out / "epochs" / f"epoch_{epoch:04d}.safetensors", model, info)
+    save_checkpoint(out / "last", model, opt, state)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ._sphere import face_areas
-from .check import _check_arrays
 from .errors import SphparamError
-from .mesh import face_cross
+from .mesh import check_arrays, face_cross
 
 __all__ = ["align"]
 
@@ -77,7 +76,7 @@ def align(V, F, S, *, return_rotation: bool = False):
     >>> bool(np.allclose(np.linalg.norm(S, axis=1), 1.0))
     True
     """
-    V, F = _check_arrays(V, F)
+    V, F = check_arrays(V, F)
     S = np.ascontiguousarray(S, dtype=np.float64)
     if S.shape != V.shape:
         raise SphparamError(f"S must be {V.shape}, got {S.shape}")

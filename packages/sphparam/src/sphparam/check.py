@@ -6,7 +6,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .errors import MeshTopologyError, MeshTypeError
+from .errors import MeshTopologyError
+from .mesh import check_arrays
 
 __all__ = ["check_mesh"]
 
@@ -18,8 +19,8 @@ def check_mesh(V, F) -> None:
     """Raise unless ``(V, F)`` is a single closed, manifold, consistently outward-oriented genus-0 mesh.
 
     The tests run in this order and the first failure is raised; the ``test`` attribute of the
-    error names it: ``shape``, ``dtype``, ``finite``, ``index`` (checked before anything touches
-    libigl, which crashes on bad indices), ``unreferenced``, ``degenerate`` (repeated index or
+    error names it: ``shape``, ``dtype``, ``finite``, ``index`` (the array rules of
+    :func:`sphparam.mesh.check_arrays`), ``unreferenced``, ``degenerate`` (repeated index or
     area below ``1e-14 * bbox_diagonal**2``), ``duplicate_faces``, ``components``, ``boundary``,
     ``nonmanifold_edges``, ``nonmanifold_vertices``, ``winding``, ``genus`` (Euler
     characteristic ≠ 2) and ``orientation`` (negative signed volume; :func:`sphparam.validate_mesh`
@@ -51,34 +52,8 @@ def check_mesh(V, F) -> None:
     sphparam.errors.MeshTopologyError: [orientation] faces point inwards (signed volume -2.67); \
 pass orient=True to validate_mesh to flip them
     """
-    V, F = _check_arrays(V, F)
+    V, F = check_arrays(V, F)
     _check_faces(V, F)
-
-
-def _check_arrays(V, F) -> tuple[np.ndarray, np.ndarray]:
-    """Shape, dtype, finiteness and index-range tests; return float64 / int64 views or copies."""
-    V = np.asarray(V)
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
-        raise MeshTopologyError("shape", f"V must be (n, 3) with n > 0, got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0:
-        raise MeshTopologyError("shape", f"F must be (m, 3) with m > 0, got {F.shape}")
-    if V.dtype == bool or not (np.issubdtype(V.dtype, np.floating) or np.issubdtype(V.dtype, np.integer)):
-        raise MeshTypeError("dtype", f"V must be a real (float or int) array, got dtype {V.dtype}")
-    if F.dtype == bool or not np.issubdtype(F.dtype, np.integer):
-        raise MeshTypeError("dtype", f"F must be an integer array, got dtype {F.dtype}")
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    bad = int((~np.isfinite(V)).any(axis=1).sum())
-    if bad:
-        raise MeshTopologyError("finite", f"V has {bad} vertices with NaN or inf coordinates", count=bad)
-    n = V.shape[0]
-    lo, hi = int(F.min()), int(F.max())
-    if lo < 0 or hi >= n:
-        count = int(((F < 0) | (F >= n)).sum())
-        raise MeshTopologyError(
-            "index", f"F indices must lie in [0, {n - 1}], got range [{lo}, {hi}] ({count} bad)", count=count
-        )
-    return V, np.ascontiguousarray(F, dtype=np.int64)
 
 
 def _edge_pairs(F: np.ndarray, n: int):

@@ -7,7 +7,8 @@ import numpy as np
 from scipy.sparse.linalg import splu
 
 from ._sphere import face_areas, face_det
-from .check import _check_arrays, check_mesh
+from .check import check_mesh
+from .mesh import check_arrays
 
 __all__ = ["conformal_map", "mobius_centre"]
 
@@ -44,7 +45,7 @@ def conformal_map(V, F, *, centre: bool = True) -> np.ndarray:
     >>> int((face_det(S, F) <= 0).sum())
     0
     """
-    V, F = _check_arrays(V, F)
+    V, F = check_arrays(V, F)
     check_mesh(V, F)
     n = V.shape[0]
     A = face_areas(V, F)

@@ -7,9 +7,8 @@ import math
 import numpy as np
 
 from ._sphere import face_areas, face_det, solid_angles
-from .check import _check_arrays
 from .errors import SphparamError
-from .mesh import internal_angles
+from .mesh import check_arrays, internal_angles
 
 __all__ = ["distortion"]
 
@@ -70,7 +69,7 @@ def distortion(V, F, S) -> dict:
     >>> d["flips"], round(d["degree_error"], 12)
     (0, 0.0)
     """
-    V, F = _check_arrays(V, F)
+    V, F = check_arrays(V, F)
     S = np.ascontiguousarray(S, dtype=np.float64)
     if S.shape != V.shape:
         raise SphparamError(f"S must be {V.shape}, got {S.shape}")

@@ -2,15 +2,17 @@
 
 Every error about the caller's input derives from :class:`SphparamError` (a ``ValueError``)::
 
-    SphparamError (ValueError)          a bad argument value: arrays, options; the base of the family
-    ├── MeshTopologyError               not a closed, manifold, outward genus-0 mesh (``.test`` says which check)
+    SphparamError (ValueError)          a bad argument value: options, a map that is not on the sphere; the base
+    ├── MeshTopologyError               malformed mesh arrays, or not a closed, manifold, outward genus-0 mesh
+    │   │                               (``.test`` says which check)
     │   └── MeshTypeError (TypeError)   V not real-valued, F not integer
     ├── MeshIOError                     a mesh file that cannot be read or written
     └── ParametrizationError (RuntimeError)  no bijective spherical map could be made for this mesh
     InternalError (RuntimeError)        a broken internal invariant: a bug (the one class of icosphere.errors)
 
-Wrong argument *types* of the array helpers (a float ``F`` given to :func:`sphparam.remesh`, say) stay
-``TypeError``: a programming error of the caller.
+Mesh arrays are checked by :func:`sphparam.mesh.check_arrays` (shape, dtype, finite, index range) wherever they
+enter the package, so a float ``F`` given to :func:`sphparam.remesh` is a :class:`MeshTypeError`: both a
+``TypeError``, as a wrong type always was, and one of the family.
 """
 
 from __future__ import annotations
@@ -37,7 +39,9 @@ class SphparamError(ValueError):
 
 
 class MeshTopologyError(SphparamError):
-    """The input is not a single closed, manifold, outward-oriented genus-0 triangle mesh.
+    """The input is not a single closed, manifold, outward-oriented genus-0 triangle mesh, or not even well-formed
+    arrays of a triangle mesh (the tests ``"shape"`` to ``"index"``, raised by :func:`sphparam.mesh.check_arrays`
+    for any function that takes ``V``, ``F`` or points).
 
     Parameters
     ----------

@@ -5,8 +5,8 @@ from __future__ import annotations
 import igl
 import numpy as np
 
-from ._arrays import as_faces, as_points
 from .errors import SphparamError
+from .mesh import check_arrays
 
 __all__ = ["hausdorff"]
 
@@ -54,12 +54,8 @@ def hausdorff(VA, FA, VB, FB, n_samples: int = 200_000, seed: int = 0) -> dict:
     >>> bool(0.0028 < d["hausdorff"] < 0.0030)   # 0.01 / the bbox diagonal 2·sqrt(3)
     True
     """
-    VA = as_points(VA, "VA")
-    FA = as_faces(FA, len(VA), "FA")
-    VB = as_points(VB, "VB")
-    FB = as_faces(FB, len(VB), "FB")
-    if len(FA) == 0 or len(FB) == 0:
-        raise SphparamError("hausdorff needs two meshes with at least one face each")
+    VA, FA = check_arrays(VA, FA, name_V="VA", name_F="FA")
+    VB, FB = check_arrays(VB, FB, name_V="VB", name_F="FB")
     diag = float(np.linalg.norm(VA.max(axis=0) - VA.min(axis=0)))
     if diag == 0.0:
         raise SphparamError("mesh A has a zero bounding box")

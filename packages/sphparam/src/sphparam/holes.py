@@ -18,8 +18,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ._sphere import face_areas
-from .check import _check_arrays, check_mesh
+from .check import check_mesh
 from .errors import MeshTopologyError, SphparamError
+from .mesh import check_arrays
 
 __all__ = ["MAX_FILL_AREA", "fill_holes"]
 
@@ -81,7 +82,7 @@ def fill_holes(V, F, *, max_fill_area: float = MAX_FILL_AREA):
     """
     if not 0.0 < max_fill_area <= 1.0:
         raise SphparamError(f"max_fill_area must be in (0, 1], got {max_fill_area!r}")
-    V, F = _check_arrays(V, F)
+    V, F = check_arrays(V, F)
     V0, F0, vertex_map, merged, dropped = _weld(V, F)
     n = len(V0)
     loops = _boundary_loops(F0, n)

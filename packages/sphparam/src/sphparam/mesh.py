@@ -1,8 +1,10 @@
-r"""Mesh primitives shared by every package: per-face and per-vertex quantities, edges, adjacency, the vertex
-update of Sun et al. and Taubin smoothing.
+r"""Mesh primitives shared by every package: the input checks of ``(V, F)`` arrays, per-face and per-vertex
+quantities, edges, adjacency, the vertex update of Sun et al. and Taubin smoothing.
 
-The functions take arrays that are already checked (``V`` (n, 3) float64, ``F`` (m, 3) int64 with indices in
-``0..n-1``, e.g. by :func:`sphparam.check_mesh` or a package's own boundary checks) and never modify them.
+:func:`check_arrays` is the one check of a triangle mesh's arrays (:func:`check_points` and :func:`check_faces`
+its halves, :func:`check_unit_vectors` for a spherical map): call it at a public boundary, before anything
+reaches libigl, which crashes the process on an out-of-range index. The other functions take arrays that are
+already checked (``V`` (n, 3) float64, ``F`` (m, 3) int64 with indices in ``0..n-1``) and never modify them.
 Everything is vectorised numpy / scipy.sparse, the vertex update one numba kernel.
 """
 
@@ -13,9 +15,13 @@ import numba as nb
 import numpy as np
 from scipy import sparse
 
-from .errors import SphparamError
+from .errors import MeshTopologyError, MeshTypeError, SphparamError
 
 __all__ = [
+    "check_arrays",
+    "check_points",
+    "check_faces",
+    "check_unit_vectors",
     "face_cross",
     "per_face_normals",
     "doublearea",
@@ -31,6 +37,210 @@ __all__ = [
     "vertex_update",
     "taubin_smoothing",
 ]
+
+#: Largest deviation ``| |s| - 1 |`` that :func:`check_unit_vectors` accepts.
+UNIT_TOL = 1e-6
+
+
+def check_arrays(V, F, *, name_V: str = "V", name_F: str = "F", copy: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Check the arrays of a triangle mesh and return them as C-contiguous float64 / int64.
+
+    The rules, in this order (the first failure is raised, its ``test`` attribute names it): ``V`` is
+    ``(n, 3)`` with ``n > 0`` (``shape``), of a real dtype (``dtype``), finite (``finite``); ``F`` is ``(m, 3)``
+    with ``m > 0`` (``shape``), of an integer dtype (``dtype``: a float ``F`` is refused even when its values
+    are whole numbers), with every index in ``0..n-1`` (``index``). Nothing about the topology is checked
+    (:func:`sphparam.check_mesh` does that).
+
+    Parameters
+    ----------
+    V : (n, 3) real array_like
+        Vertex positions.
+    F : (m, 3) integer array_like
+        Triangles.
+    name_V, name_F : str
+        The arguments' names in the error messages (e.g. ``"VA"`` and ``"FA"`` for a function of two meshes).
+    copy : bool
+        Return a new ``V`` even when the input already is C-contiguous float64 (for callers that update it in
+        place or return it); otherwise the input itself is returned when no conversion is needed.
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+        C-contiguous.
+    F : (m, 3) int64 array
+        C-contiguous (the input itself when no conversion is needed).
+
+    Raises
+    ------
+    MeshTopologyError
+        A ``ValueError`` (a :class:`~sphparam.SphparamError`) naming the argument, the rule (``test``) and, for
+        ``finite`` and ``index``, the number of offending rows or indices (``count``).
+    MeshTypeError
+        If ``V`` is not of a real (float or integer) dtype or ``F`` not of an integer dtype; also a
+        ``TypeError``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V, F = check_arrays([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.array([[0, 1, 2]], dtype=np.int32))
+    >>> V.dtype, F.dtype, V.flags.c_contiguous
+    (dtype('float64'), dtype('int64'), True)
+    >>> check_arrays(V, [[0, 1, 3]])
+    Traceback (most recent call last):
+    ...
+    sphparam.errors.MeshTopologyError: [index] F must index vertices 0..2, got indices 0..3 (1 out of range)
+    """
+    V = check_points(V, name=name_V, copy=copy)
+    return V, check_faces(F, len(V), name=name_F)
+
+
+def check_points(X, *, name: str = "V", n: int | None = None, copy: bool = False) -> np.ndarray:
+    """Check an array of 3-D points (vertex positions, a spherical map, ...) and return it as C-contiguous float64.
+
+    The vertex half of :func:`check_arrays`, for inputs that come without faces.
+
+    Parameters
+    ----------
+    X : (k, 3) real array_like
+        Points, all finite.
+    name : str
+        The argument's name in the error messages.
+    n : int, optional
+        The number of rows ``X`` must have (default: any ``k > 0``).
+    copy : bool
+        Return a new array even when ``X`` already is C-contiguous float64.
+
+    Returns
+    -------
+    X : (k, 3) float64 array
+        C-contiguous.
+
+    Raises
+    ------
+    MeshTopologyError
+        ``test="shape"`` for a wrong shape or no row, ``test="finite"`` for NaN or inf (``count`` rows).
+    MeshTypeError
+        ``test="dtype"``: not of a real (float or integer) dtype (bool and complex are refused); also a
+        ``TypeError``.
+
+    Examples
+    --------
+    >>> check_points([[0, 0, 1]], name="S").dtype
+    dtype('float64')
+    >>> check_points([[0, 0, float("nan")]], name="S")
+    Traceback (most recent call last):
+    ...
+    sphparam.errors.MeshTopologyError: [finite] S must be finite, got NaN or inf in 1 of 1 rows
+    """
+    X = np.asarray(X)
+    if X.ndim != 2 or X.shape[1] != 3 or (len(X) != n if n is not None else len(X) == 0):
+        want = f"({n}, 3)" if n is not None else "(n, 3) with n > 0"
+        raise MeshTopologyError("shape", f"{name} must be {want}, got {X.shape}")
+    if X.dtype.kind not in "fiu":
+        raise MeshTypeError("dtype", f"{name} must be a real (float or int) array, got dtype {X.dtype}")
+    X = np.array(X, dtype=np.float64, order="C") if copy else np.ascontiguousarray(X, dtype=np.float64)
+    bad = int((~np.isfinite(X)).any(axis=1).sum())
+    if bad:
+        raise MeshTopologyError("finite", f"{name} must be finite, got NaN or inf in {bad} of {len(X)} rows",
+                                count=bad)
+    return X
+
+
+def check_faces(F, n: int | None = None, *, name: str = "F") -> np.ndarray:
+    """Check an array of triangles and return it as C-contiguous int64.
+
+    The face half of :func:`check_arrays`, for callers that do not hold the vertices (then only negative
+    indices are refused).
+
+    Parameters
+    ----------
+    F : (m, 3) integer array_like
+        Triangles.
+    n : int, optional
+        Number of vertices: every index must lie in ``0..n-1`` (default: only ``>= 0`` is checked).
+    name : str
+        The argument's name in the error messages.
+
+    Returns
+    -------
+    F : (m, 3) int64 array
+        C-contiguous (the input itself when no conversion is needed).
+
+    Raises
+    ------
+    MeshTopologyError
+        ``test="shape"`` for a wrong shape or no face, ``test="index"`` for an index out of range (``count``
+        offending indices).
+    MeshTypeError
+        ``test="dtype"``: not of an integer dtype (float, even with whole values, and bool are refused); also a
+        ``TypeError``.
+
+    Examples
+    --------
+    >>> check_faces([[0, 1, 2]], 3)
+    array([[0, 1, 2]])
+    >>> check_faces([[0.0, 1.0, 2.0]], 3)
+    Traceback (most recent call last):
+    ...
+    sphparam.errors.MeshTypeError: [dtype] F must be an integer array, got dtype float64
+    """
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise MeshTopologyError("shape", f"{name} must be (m, 3) with m > 0, got {F.shape}")
+    if F.dtype.kind not in "iu":
+        raise MeshTypeError("dtype", f"{name} must be an integer array, got dtype {F.dtype}")
+    _check_index_range(F, n, name)
+    return np.ascontiguousarray(F, dtype=np.int64)
+
+
+def _check_index_range(F: np.ndarray, n: int | None, name: str) -> None:
+    """Raise the ``index`` error of :func:`check_faces` unless every entry of the non-empty ``F`` is in ``0..n-1``."""
+    lo, hi = int(F.min()), int(F.max())
+    if lo >= 0 and (n is None or hi < n):
+        return
+    if n is None:
+        count = int((F < 0).sum())
+        message = f"{name} must have non-negative vertex indices, got indices {lo}..{hi} ({count} negative)"
+    else:
+        count = int(((F < 0) | (F >= n)).sum())
+        message = f"{name} must index vertices 0..{n - 1}, got indices {lo}..{hi} ({count} out of range)"
+    raise MeshTopologyError("index", message, count=count)
+
+
+def check_unit_vectors(S, *, name: str = "S", n: int | None = None) -> np.ndarray:
+    """Check a spherical map (one unit vector per row, to ``UNIT_TOL``) and return it as C-contiguous float64.
+
+    Parameters
+    ----------
+    S : (k, 3) real array_like
+        Points on the unit sphere.
+    name : str
+        The argument's name in the error messages.
+    n : int, optional
+        The number of rows ``S`` must have (e.g. one per vertex of the mesh it maps).
+
+    Returns
+    -------
+    S : (k, 3) float64 array
+        C-contiguous, not renormalised.
+
+    Raises
+    ------
+    SphparamError
+        If a row's norm differs from 1 by more than ``UNIT_TOL``; the errors of :func:`check_points` otherwise.
+
+    Examples
+    --------
+    >>> check_unit_vectors([[0.0, 0.0, 2.0]])
+    Traceback (most recent call last):
+    ...
+    sphparam.errors.SphparamError: S must hold unit vectors (a spherical map), max | |s| - 1 | = 1
+    """
+    S = check_points(S, name=name, n=n)
+    err = float(np.abs(np.linalg.norm(S, axis=1) - 1.0).max())
+    if err > UNIT_TOL:
+        raise SphparamError(f"{name} must hold unit vectors (a spherical map), max | |s| - 1 | = {err:.3g}")
+    return S
 
 
 def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -74,9 +284,10 @@ def per_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
     Raises
     ------
-    ValueError
-        :class:`~sphparam.SphparamError`: if ``V`` or ``F`` is not of shape ``(·, 3)`` or ``F`` indexes outside
-        ``0..n-1`` (checked here: libigl would crash the process or return nonsense).
+    MeshTopologyError
+        A ``ValueError``: if ``V`` or ``F`` is not of shape ``(·, 3)`` (``test="shape"``) or ``F`` indexes
+        outside ``0..n-1`` (``test="index"``, the rule of :func:`check_faces`), checked here because libigl would
+        crash the process or return nonsense. An empty ``F`` gives an empty result; nothing else is checked.
 
     Notes
     -----
@@ -91,11 +302,10 @@ def per_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
     if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
-        raise SphparamError(f"V must be (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
+        raise MeshTopologyError("shape", f"V must be (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
     if len(F) == 0:
         return np.zeros((0, 3))
-    if F.min() < 0 or F.max() >= len(V):
-        raise SphparamError(f"F must index vertices 0..{len(V) - 1}, got indices {F.min()}..{F.max()}")
+    _check_index_range(F, len(V), "F")
     return np.ascontiguousarray(igl.per_face_normals(V, F, np.zeros(3)))
 
 

@@ -9,9 +9,9 @@ import numpy as np
 
 from . import _kernels as K
 from ._sphere import face_areas, face_det, solid_angles
-from .check import _check_arrays, check_mesh
+from .check import check_mesh
 from .errors import InternalError, ParametrizationError, SphparamError
-from .mesh import face_cross
+from .mesh import check_arrays, face_cross
 
 __all__ = ["DEGREE_TOL", "METHODS", "check_sphere_map", "parametrize"]
 
@@ -128,7 +128,7 @@ def parametrize(
         raise SphparamError(f"method must be one of {METHODS}, got {method!r}")
     if effort not in _EFFORT:
         raise SphparamError(f"effort must be one of {tuple(_EFFORT)}, got {effort!r}")
-    V, F = _check_arrays(V, F)
+    V, F = check_arrays(V, F)
     check_mesh(V, F)
     if method == "conformal":
         from .conformal import conformal_map

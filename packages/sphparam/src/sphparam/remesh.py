@@ -10,8 +10,8 @@ from scipy.spatial import cKDTree
 
 import icosphere
 
-from ._arrays import as_faces, as_points, as_unit_vectors
 from .errors import SphparamError
+from .mesh import check_arrays, check_unit_vectors
 from .raycast import RadialLocator
 
 __all__ = ["Remeshing", "Remesher", "remesh", "RULES", "CELL_ZERO", "CELL_ONE", "CELL_MULTI"]
@@ -108,10 +108,9 @@ class Remesher:
         """Remesh ``(V, F)`` with spherical map ``S``; see :func:`remesh`."""
         if rule not in RULES:
             raise SphparamError(f"rule must be one of {RULES}, got {rule!r}")
-        V = as_points(V, "V")
+        V, F = check_arrays(V, F)
         n = len(V)
-        F = as_faces(F, n)
-        S = as_unit_vectors(S, "S", n)
+        S = check_unit_vectors(S, n=n)
         C = self.sphere_vertices
         N = len(C)
         # spherical Voronoi cell of each input vertex = nearest icosphere vertex

@@ -31,6 +31,7 @@ within :data:`MAX_VOXELS`): a voxel wider than the shape makes it several times 
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import igl
@@ -40,11 +41,10 @@ import scipy.ndimage as ndi
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .check import _check_arrays
 from .errors import InternalError, MeshTopologyError, SphparamError
 from .hausdorff import hausdorff
 from .holes import MAX_FILL_AREA, fill_holes
-from .mesh import taubin_smoothing
+from .mesh import check_arrays, taubin_smoothing
 from .validate import validate_mesh
 
 __all__ = ["MODES", "RepairResult", "repair"]
@@ -224,6 +224,49 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode
     """
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
+    _check_options(resolution, target_faces, mode, force)
+    inp = _prepare(V, F, resolution)
+    seconds["check"] = time.perf_counter() - t0
+    if inp.clean is not None and not force:
+        return _clean_result(inp, target_faces, seconds, hausdorff_samples, seed)
+    notes: list[str] = [] if inp.problem is None else [f"input: {inp.problem}"]
+    if mode != "voxel" and not force:
+        res = _holes_path(inp, mode, max_fill_area, notes, seconds, hausdorff_samples, seed)
+        if res is not None:
+            return res
+    return _voxel_path(inp, resolution, target_faces, smooth_iterations, notes, seconds, hausdorff_samples, seed)
+
+
+@dataclass
+class _Input:
+    """:func:`repair`'s input, checked and diagnosed: what its three paths share."""
+
+    V: np.ndarray  # (n, 3) float64, the checked arrays
+    F: np.ndarray  # (m, 3) int64
+    Vu: np.ndarray  # (n', 3) the referenced vertices only, in order
+    Fu: np.ndarray  # (m, 3) indexing Vu
+    lo: np.ndarray  # (3,) bounding box of Vu
+    hi: np.ndarray
+    scale: float  # the longest side of that box
+    thin: float  # the thinnest extent (_thinnest)
+    h: float  # the voxel edge, in units of scale (_voxel)
+    genus: int | None  # _diagnose: the genus, the first problem, its test, the cleaned mesh when valid
+    problem: str | None
+    test: str | None
+    clean: tuple | None
+    components: int  # connected components (_components)
+
+
+@contextmanager
+def _timed(seconds: dict, stage: str):
+    """Record the wall time of the block as ``seconds[stage]`` (not when it raises)."""
+    t = time.perf_counter()
+    yield
+    seconds[stage] = time.perf_counter() - t
+
+
+def _check_options(resolution, target_faces, mode, force) -> None:
+    """Raise :class:`SphparamError` for a ``resolution``, ``target_faces``, ``mode`` or ``force`` that is refused."""
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not 16 <= resolution <= 256:
         raise SphparamError(f"resolution must be an integer in 16..256, got {resolution!r}")
     if target_faces is not None and (isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer))
@@ -233,7 +276,11 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode
         raise SphparamError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if force and mode == "holes":
         raise SphparamError("force rebuilds through the voxels: it needs mode='voxel' or 'auto', not 'holes'")
-    V, F = _check_arrays(V, F)
+
+
+def _prepare(V, F, resolution: int) -> _Input:
+    """Check the arrays, drop the unreferenced vertices, choose the voxel and diagnose the input."""
+    V, F = check_arrays(V, F)
     used = np.unique(F)
     remap = np.full(len(V), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
@@ -245,69 +292,110 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode
         raise MeshTopologyError("repair", "all vertices coincide: the input encloses no volume")
     thin = _thinnest(Vu)
     h = _voxel(lo, hi, scale, thin, resolution)  # in units of the longest side
+    genus, problem, test, clean = _diagnose(V, F)
+    return _Input(V=V, F=F, Vu=Vu, Fu=Fu, lo=lo, hi=hi, scale=scale, thin=thin, h=h, genus=genus, problem=problem,
+                  test=test, clean=clean, components=_components(Vu, Fu))
 
-    notes: list[str] = []
-    genus_before, problem, test_before, clean = _diagnose(V, F)
-    components = _components(Vu, Fu)
-    seconds["check"] = time.perf_counter() - t0
-    if clean is not None and not force:
-        Vc, Fc, report = clean
-        notes.append("the input already is a closed genus-0 mesh: nothing to repair")
-        if target_faces is not None:
-            notes.append("target_faces not used: the mesh is returned as it is (force=True rebuilds it)")
-        if report["flipped"]:
-            notes.append("faces were flipped to point outwards")
-        for key, what in (("merged_vertices", "duplicate vertices merged"),
-                          ("removed_unreferenced", "unreferenced vertices removed")):
-            if report[key]:
-                notes.append(f"{report[key]} {what}")
-        t = time.perf_counter()
-        d = hausdorff(Vu, Fu, Vc, Fc, n_samples=hausdorff_samples, seed=seed)
-        seconds["verify"] = time.perf_counter() - t
-        return RepairResult(V=Vc, F=Fc, genus_before=0, problem_before=None, genus_after=0, components_before=1,
-                            voxel_genus=0, hausdorff=d, notes=notes, voxel_size=h * scale, seconds=seconds,
-                            distance=_distance(d, Vu, Fu, Vc, Fc, True, hausdorff_samples, seed), method="clean",
-                            vertex_map=report["vertex_map"])
-    if problem is not None:
-        notes.append(f"input: {problem}")
-    if mode != "voxel" and not force:
-        t = time.perf_counter()
-        try:
-            if test_before != "boundary":  # holes must be the first problem check_mesh finds, or filling cannot help
-                raise MeshTopologyError("holes", f"mode='holes' only fills holes, and the input has another problem: "
-                                                 f"{problem}; use mode='voxel'")
-            Vh, Fh, filled = fill_holes(V, F, max_fill_area=max_fill_area)
-        except MeshTopologyError as e:
-            if mode == "holes" or e.test != "holes":
-                raise
-            why = "it only fills holes" if test_before != "boundary" else _reason(e)
-            notes.append(f"rebuilt through voxels: the holes path does not apply ({why})")
-            seconds["holes"] = time.perf_counter() - t
-        else:
-            seconds["holes"] = time.perf_counter() - t
-            return _holes_result(V, Vu, Fu, Vh, Fh, filled, genus_before, problem, components, notes, h * scale,
-                                 seconds, hausdorff_samples, seed)
-    if components > 1 and not (problem or "").startswith("[components]"):
-        notes.append(f"input has {components} connected components")
+
+def _clean_result(inp: _Input, target_faces, seconds, samples, seed) -> RepairResult:
+    """The :class:`RepairResult` of an input that already is a closed genus-0 mesh: cleaned, otherwise unchanged."""
+    Vc, Fc, report = inp.clean
+    notes = ["the input already is a closed genus-0 mesh: nothing to repair"]
+    if target_faces is not None:
+        notes.append("target_faces not used: the mesh is returned as it is (force=True rebuilds it)")
+    if report["flipped"]:
+        notes.append("faces were flipped to point outwards")
+    for key, what in (("merged_vertices", "duplicate vertices merged"),
+                      ("removed_unreferenced", "unreferenced vertices removed")):
+        if report[key]:
+            notes.append(f"{report[key]} {what}")
+    with _timed(seconds, "verify"):
+        d = hausdorff(inp.Vu, inp.Fu, Vc, Fc, n_samples=samples, seed=seed)
+    return RepairResult(V=Vc, F=Fc, genus_before=0, problem_before=None, genus_after=0, components_before=1,
+                        voxel_genus=0, hausdorff=d, notes=notes, voxel_size=inp.h * inp.scale, seconds=seconds,
+                        distance=_distance(d, inp.Vu, inp.Fu, Vc, Fc, True, samples, seed), method="clean",
+                        vertex_map=report["vertex_map"])
+
+
+def _holes_path(inp: _Input, mode, max_fill_area, notes, seconds, samples, seed) -> RepairResult | None:
+    """The holes path (:func:`fill_holes`); None, with a note saying why, when it does not apply and ``mode`` lets
+    the voxel path take over."""
+    t = time.perf_counter()
+    try:
+        if inp.test != "boundary":  # holes must be the first problem check_mesh finds, or filling cannot help
+            raise MeshTopologyError("holes", f"mode='holes' only fills holes, and the input has another problem: "
+                                             f"{inp.problem}; use mode='voxel'")
+        Vh, Fh, filled = fill_holes(inp.V, inp.F, max_fill_area=max_fill_area)
+    except MeshTopologyError as e:
+        if mode == "holes" or e.test != "holes":
+            raise
+        why = "it only fills holes" if inp.test != "boundary" else _reason(e)
+        notes.append(f"rebuilt through voxels: the holes path does not apply ({why})")
+        seconds["holes"] = time.perf_counter() - t
+        return None
+    seconds["holes"] = time.perf_counter() - t
+    return _holes_result(inp, Vh, Fh, filled, notes, seconds, samples, seed)
+
+
+def _voxel_path(inp: _Input, resolution, target_faces, smooth_iterations, notes, seconds, samples,
+                seed) -> RepairResult:
+    """The voxel path of the module's docstring: voxelize, keep the largest solid, make it a topological ball, its
+    surface, decimate, check the result and its distance to the input."""
+    _voxel_notes(inp, resolution, notes)
+    centre = 0.5 * (inp.lo + inp.hi)
+    Vn = np.ascontiguousarray((inp.Vu - centre) / inp.scale)  # longest side 1, centred: scale-free from here on
+    with _timed(seconds, "voxelize"):
+        origin, occ = _voxelize(Vn, inp.Fu, inp)
+    with _timed(seconds, "components"):
+        M = _largest_solid(occ, resolution, inp.h * inp.scale, notes)
+    with _timed(seconds, "topology"):
+        voxel_genus = _solid_genus(M)
+        X, topo_note = _genus_zero(M)
+        if topo_note:
+            notes.append(topo_note)
+    with _timed(seconds, "surface"):
+        Vs, Fs = _smooth_surface(X, origin, inp.h, smooth_iterations, notes)
+    with _timed(seconds, "decimate"):
+        target = int(target_faces) if target_faces is not None else max(len(inp.Fu), MIN_FACES)
+        Vd, Fd, dnote = _decimate(Vs, Fs, target)
+        notes.append(f"voxel surface of {len(Fs)} faces {dnote}")
+    with _timed(seconds, "verify"):
+        Vout, Fout, d, dist = _verified(inp, np.ascontiguousarray(Vd * inp.scale + centre), Fd, Vn, M, origin,
+                                        bool(topo_note), notes, samples, seed)
+    _refuse_far(dist, inp.h * inp.scale, inp.thin)
+    return RepairResult(V=Vout, F=Fout, genus_before=inp.genus, problem_before=inp.problem, genus_after=0,
+                        components_before=inp.components, voxel_genus=voxel_genus, hausdorff=d, notes=notes,
+                        voxel_size=inp.h * inp.scale, seconds=seconds, distance=dist)
+
+
+def _voxel_notes(inp: _Input, resolution: int, notes: list) -> None:
+    """Notes on what the voxel path starts from: several components, a voxel finer than ``resolution`` gives."""
+    h, scale, thin = inp.h, inp.scale, inp.thin
+    if inp.components > 1 and not (inp.problem or "").startswith("[components]"):
+        notes.append(f"input has {inp.components} connected components")
     if h < 1.0 / resolution:
         across = thin / (h * scale)
         notes.append(f"voxel {h * scale:.3g}, finer than resolution {resolution} gives ({scale / resolution:.3g}): "
                      f"{across:.3g} voxels across the thinnest extent {thin:.3g}"
                      + (f" (at most {MAX_VOXELS} voxels)" if across < MIN_ACROSS - 1e-9 else ""))
-    centre = 0.5 * (lo + hi)
-    Vn = np.ascontiguousarray((Vu - centre) / scale)  # longest side 1, centred: scale-free from here on
 
-    t = time.perf_counter()
+
+def _voxelize(Vn: np.ndarray, Fu: np.ndarray, inp: _Input) -> tuple[np.ndarray, np.ndarray]:
+    """The centre of voxel (0, 0, 0) and the occupancy grid of the normalised input ``(Vn, Fu)``, two layers of
+    outside around it."""
     # n voxels per axis centred on the bbox: a bbox side that is a whole number of voxels lies halfway
     # between voxel centres (no centre on an axis-aligned face, where the winding number is 1/2)
-    shape = _grid_shape(lo, hi, scale, h)
+    h = inp.h
+    shape = _grid_shape(inp.lo, inp.hi, inp.scale, h)
     origin = -0.5 * (np.array(shape) - 1) * h  # centre of voxel (0, 0, 0)
     occ = _occupancy(Vn, Fu, origin, h, shape)
     # two layers of outside around everything (the growth reads 26 neighbours without bounds checks)
     occ[[0, 1, -2, -1], :, :] = occ[:, [0, 1, -2, -1], :] = occ[:, :, [0, 1, -2, -1]] = False
-    seconds["voxelize"] = time.perf_counter() - t
+    return origin, occ
 
-    t = time.perf_counter()
+
+def _largest_solid(occ: np.ndarray, resolution: int, voxel: float, notes: list) -> np.ndarray:
+    """The occupancy with its enclosed cavities filled, reduced to its largest 6-connected component (noted)."""
     n_occ = int(occ.sum())
     filled = ndi.binary_fill_holes(occ, structure=np.ones((3, 3, 3), dtype=bool))  # 26-connected background
     n_cav = int(filled.sum()) - n_occ
@@ -317,73 +405,68 @@ def repair(V, F, resolution: int = 128, target_faces: int | None = None, *, mode
     if nlab == 0:
         raise MeshTopologyError(
             "repair", f"the input encloses no volume at resolution {resolution} (it is open and flat, or "
-                      f"thinner than one voxel of {h * scale:.3g}); a higher resolution may help")
+                      f"thinner than one voxel of {voxel:.3g}); a higher resolution may help")
     sizes = np.bincount(labels.reshape(-1))[1:]
     keep = int(np.argmax(sizes)) + 1
-    M = labels == keep
     if nlab > 1:
         dropped = int(sizes.sum() - sizes[keep - 1])
         notes.append(f"kept the largest of {nlab} voxel components ({int(sizes[keep - 1])} voxels), "
                      f"dropped {nlab - 1} ({dropped} voxels)")
-    seconds["components"] = time.perf_counter() - t
+    return labels == keep
 
-    t = time.perf_counter()
-    voxel_genus = _solid_genus(M)
-    X, topo_note = _genus_zero(M)
-    if topo_note:
-        notes.append(topo_note)
-    seconds["topology"] = time.perf_counter() - t
 
-    t = time.perf_counter()
+def _smooth_surface(X: np.ndarray, origin: np.ndarray, h: float, iterations: int,
+                    notes: list) -> tuple[np.ndarray, np.ndarray]:
+    """The voxel set's surface (checked to be a sphere), Taubin-smoothed ``iterations`` times."""
     Vs, Fs, surf_note = _voxel_surface(X, origin, h)
     if surf_note:
         notes.append(surf_note)
-    raw_faces = len(Fs)
     _check_sphere(Vs, Fs)
-    Vs = taubin_smoothing(Vs, Fs, iterations=smooth_iterations)
-    seconds["surface"] = time.perf_counter() - t
+    return taubin_smoothing(Vs, Fs, iterations=iterations), Fs
 
-    t = time.perf_counter()
-    target = int(target_faces) if target_faces is not None else max(len(Fu), MIN_FACES)
-    Vd, Fd, dnote = _decimate(Vs, Fs, target)
-    notes.append(f"voxel surface of {raw_faces} faces {dnote}")
-    seconds["decimate"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    Vout = np.ascontiguousarray(Vd * scale + centre)
+def _verified(inp: _Input, Vout, Fd, Vn, M, origin, cut: bool, notes, samples, seed):
+    """The final :func:`validate_mesh` of the rebuilt mesh (in the input's units), its Hausdorff distance and
+    :attr:`RepairResult.distance` to the input, and the note that reports them: ``(V, F, hausdorff, distance)``."""
     try:
         Vout, Fout, report = validate_mesh(Vout, Fd, orient=True)
     except MeshTopologyError as e:
         raise MeshTopologyError("repair", f"the repaired mesh failed the final check: {e}") from None
     if report["flipped"]:  # pragma: no cover - the cuberille is built outward
         notes.append("faces were flipped to point outwards")
-    d = hausdorff(Vu, Fu, Vout, Fout, n_samples=hausdorff_samples, seed=seed)
-    kept = _kept_faces(Vn, Fu, M, origin, h)
-    Vk, Fk = Vu, Fu
-    if not kept.all():  # the components dropped and the cavity walls filled are not the result's to approach
-        used_k = np.unique(Fu[kept])
-        renum = np.full(len(Vu), -1, dtype=np.int64)
-        renum[used_k] = np.arange(len(used_k))
-        Vk, Fk = np.ascontiguousarray(Vu[used_k]), np.ascontiguousarray(renum[Fu[kept]])
-    dist = _distance(d, Vk, Fk, Vout, Fout, bool(kept.all()), hausdorff_samples, seed)
+    d = hausdorff(inp.Vu, inp.Fu, Vout, Fout, n_samples=samples, seed=seed)
+    kept = _kept_faces(Vn, inp.Fu, M, origin, inp.h)
+    Vk, Fk = _kept_input(inp.Vu, inp.Fu, kept)
+    dist = _distance(d, Vk, Fk, Vout, Fout, bool(kept.all()), samples, seed)
     absolute = d["hausdorff"] * d["bbox_diagonal"]
     notes.append(f"Hausdorff distance to the input: {absolute:.3g} ({d['hausdorff']:.3g} of the bbox diagonal, "
-                 f"{absolute / (h * scale):.2f} voxels), mean {d['mean'] * d['bbox_diagonal']:.2g}; along the "
-                 f"input's principal axes, as fractions of its extent along each (thinnest {thin:.3g}): "
+                 f"{absolute / (inp.h * inp.scale):.2f} voxels), mean {d['mean'] * d['bbox_diagonal']:.2g}; along "
+                 f"the input's principal axes, as fractions of its extent along each (thinnest {inp.thin:.3g}): "
                  f"{dist['input_to_result']:.3g} from the input{'' if dist['kept_all'] else ' kept'} to the result, "
                  f"{dist['result_to_input']:.3g} back"
-                 + ("; its maximum is where the new surface closes a cut or a plug" if topo_note else ""))
-    seconds["verify"] = time.perf_counter() - t
+                 + ("; its maximum is where the new surface closes a cut or a plug" if cut else ""))
+    return Vout, Fout, d, dist
+
+
+def _kept_input(Vu: np.ndarray, Fu: np.ndarray, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The input less the faces not ``kept`` (:func:`_kept_faces`), renumbered: what the result must approach."""
+    if kept.all():
+        return Vu, Fu
+    used_k = np.unique(Fu[kept])
+    renum = np.full(len(Vu), -1, dtype=np.int64)
+    renum[used_k] = np.arange(len(used_k))
+    return np.ascontiguousarray(Vu[used_k]), np.ascontiguousarray(renum[Fu[kept]])
+
+
+def _refuse_far(dist: dict, voxel: float, thin: float) -> None:
+    """Raise :class:`MeshTopologyError` (test ``repair``) when the result is farther from the input than allowed."""
     for key, what in (("input_to_result", "a point of the input is {:.3g} of the input's extent from the result"),
                       ("result_to_input", "a point of the result is {:.3g} of the input's extent from the input")):
         if dist[key] > dist[key + "_max"]:
             raise MeshTopologyError(
                 "repair", f"the repaired mesh is too far from the input: {what.format(dist[key])} (along its "
-                          f"principal axes; at most {dist[key + '_max']:.3g}), with voxels of {h * scale:.3g} for a "
+                          f"principal axes; at most {dist[key + '_max']:.3g}), with voxels of {voxel:.3g} for a "
                           f"thinnest extent of {thin:.3g}; a higher resolution may help")
-    return RepairResult(V=Vout, F=Fout, genus_before=genus_before, problem_before=problem, genus_after=0,
-                        components_before=components, voxel_genus=voxel_genus, hausdorff=d, notes=notes,
-                        voxel_size=h * scale, seconds=seconds, distance=dist)
 
 
 def _reason(e: MeshTopologyError) -> str:
@@ -391,8 +474,7 @@ def _reason(e: MeshTopologyError) -> str:
     return str(e).removeprefix(f"[{e.test}] ").removesuffix("; use mode='voxel'")
 
 
-def _holes_result(V, Vu, Fu, Vh, Fh, filled, genus_before, problem, components, notes, voxel, seconds, samples,
-                  seed) -> RepairResult:
+def _holes_result(inp: _Input, Vh, Fh, filled, notes, seconds, samples, seed) -> RepairResult:
     """The :class:`RepairResult` of the holes path, with its distance to the input."""
     t = time.perf_counter()
     n = len(filled["holes"])
@@ -404,16 +486,16 @@ def _holes_result(V, Vu, Fu, Vh, Fh, filled, genus_before, problem, components, 
                  f"{100 * filled['fill_area']:.2g}% of the surface area): {kept}")
     if filled["flipped"]:
         notes.append("faces were flipped to point outwards")
-    d = hausdorff(Vu, Fu, Vh, Fh, n_samples=samples, seed=seed)
-    dist = _distance(d, Vu, Fu, Vh, Fh, True, samples, seed)
+    d = hausdorff(inp.Vu, inp.Fu, Vh, Fh, n_samples=samples, seed=seed)
+    dist = _distance(d, inp.Vu, inp.Fu, Vh, Fh, True, samples, seed)
     absolute = d["hausdorff"] * d["bbox_diagonal"]
     notes.append(f"Hausdorff distance to the input: {absolute:.3g} ({d['hausdorff']:.3g} of the bbox diagonal): "
                  "how far the patches reach from the rims of their holes")
     seconds["verify"] = time.perf_counter() - t
-    return RepairResult(V=Vh, F=Fh, genus_before=genus_before, problem_before=problem, genus_after=0,
-                        components_before=components, voxel_genus=0, hausdorff=d, notes=notes, voxel_size=voxel,
-                        seconds=seconds, distance=dist, method="holes", holes=list(filled["holes"]),
-                        vertex_map=filled["vertex_map"])
+    return RepairResult(V=Vh, F=Fh, genus_before=inp.genus, problem_before=inp.problem, genus_after=0,
+                        components_before=inp.components, voxel_genus=0, hausdorff=d, notes=notes,
+                        voxel_size=inp.h * inp.scale, seconds=seconds, distance=dist, method="holes",
+                        holes=list(filled["holes"]), vertex_map=filled["vertex_map"])
 
 
 def _thinnest(V: np.ndarray) -> float:

@@ -8,8 +8,8 @@ import numpy as np
 
 import icosphere
 
-from ._arrays import as_unit_vectors
 from .errors import SphparamError
+from .mesh import check_unit_vectors
 from .raycast import RadialLocator
 
 __all__ = ["transfer_back"]
@@ -56,8 +56,7 @@ def transfer_back(remeshing, S, values) -> np.ndarray:
     values = np.asarray(values, dtype=np.float64)
     if values.shape[:1] != (n_ico,):
         raise SphparamError(f"values must have {n_ico} rows (one per icosphere vertex at r={r}), got {values.shape}")
-    S = np.asarray(S)
-    S = as_unit_vectors(S, "S", S.shape[0] if S.ndim == 2 else -1)
+    S = check_unit_vectors(S)
     loc = _icosphere_locator(int(r))
     face, bary = loc.locate(S)
     tri = loc.F[face]  # (n, 3)

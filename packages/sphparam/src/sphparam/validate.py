@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .check import _check_arrays, check_mesh
+from .check import check_mesh
+from .mesh import check_arrays
 
 __all__ = ["validate_mesh"]
 
@@ -12,7 +13,7 @@ __all__ = ["validate_mesh"]
 def validate_mesh(V, F, *, orient: bool = False, merge_tol: float = 0.0):
     """Return cleaned float64 / int64 C-contiguous copies of a mesh and a report of what changed.
 
-    Steps: coerce dtypes; check shapes, finiteness and index range; merge duplicate vertices
+    Steps: check and coerce the arrays (:func:`sphparam.mesh.check_arrays`); merge duplicate vertices
     (identical positions, or closer than ``merge_tol``); drop faces that the merge made
     degenerate (a repeated index); remove unreferenced vertices; with ``orient=True`` flip all
     faces if the mesh points inwards; finally :func:`sphparam.check_mesh` on the result.
@@ -54,8 +55,7 @@ def validate_mesh(V, F, *, orient: bool = False, merge_tol: float = 0.0):
     >>> V2.shape, report["removed_unreferenced"]
     ((4, 3), 1)
     """
-    V, F = _check_arrays(V, F)
-    V = V.copy()
+    V, F = check_arrays(V, F)
     n, m = V.shape[0], F.shape[0]
     key = np.round(V / merge_tol) if merge_tol > 0 else V
     _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)

@@ -13,6 +13,7 @@ import numpy as np
 from scipy import sparse
 
 from sphparam.mesh import (
+    check_arrays,
     doublearea,
     face_adjacency,
     face_centroids,
@@ -21,7 +22,7 @@ from sphparam.mesh import (
     vertex_update,
 )
 
-from ._mesh import check_iterations, check_positive, validate_mesh
+from ._checks import check_iterations, check_positive
 
 __all__ = ["bilateral_normal_filter"]
 
@@ -119,7 +120,7 @@ def bilateral_normal_filter(V: np.ndarray, F: np.ndarray, sigma_s: float = 0.35,
     >>> bool(angular_error(X, V, F) < 0.5 * angular_error(W, V, F))
     True
     """
-    X, F = validate_mesh(V, F)
+    X, F = check_arrays(V, F, copy=True)
     sigma_s = check_positive(sigma_s, "sigma_s")
     normal_iters = check_iterations(normal_iters, "normal_iters")
     vertex_iters = check_iterations(vertex_iters, "vertex_iters")

@@ -18,6 +18,7 @@ import numpy as np
 from scipy import sparse
 
 from sphparam.mesh import (
+    check_arrays,
     doublearea,
     face_adjacency,
     face_centroids,
@@ -26,7 +27,7 @@ from sphparam.mesh import (
     vertex_update,
 )
 
-from ._mesh import check_iterations, check_positive, validate_mesh
+from ._checks import check_iterations, check_positive
 from .bilateral import _normalize_rows
 
 __all__ = ["guided_normal_filter"]
@@ -232,7 +233,7 @@ def guided_normal_filter(V: np.ndarray, F: np.ndarray, radius: float = 2.0, sigm
     >>> bool(angular_error(X, V, F) < 0.5 * angular_error(W, V, F))
     True
     """
-    X, F = validate_mesh(V, F)
+    X, F = check_arrays(V, F, copy=True)
     radius = check_positive(radius, "radius")
     sigma_r = check_positive(sigma_r, "sigma_r")
     normal_iters = check_iterations(normal_iters, "normal_iters")

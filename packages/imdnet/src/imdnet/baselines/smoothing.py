@@ -17,7 +17,7 @@ from scipy import sparse
 from imdnet.errors import ImdnetError
 from sphparam import mesh
 
-from ._mesh import check_iterations, check_positive, validate_mesh
+from ._checks import check_iterations, check_positive
 
 __all__ = ["laplacian_smoothing", "taubin_smoothing"]
 
@@ -72,8 +72,8 @@ def laplacian_smoothing(V: np.ndarray, F: np.ndarray, iterations: int = 10, lamb
     ------
     TypeError
         On non-numeric ``V`` / ``F`` or parameters of the wrong type.
-    ImdnetError
-        On bad shapes or indices, ``lamb <= 0``, negative ``iterations`` or an unknown ``weights``.
+    ValueError
+        On bad arrays (``sphparam.MeshTopologyError``), ``lamb <= 0``, negative ``iterations``, unknown ``weights``.
 
     Examples
     --------
@@ -85,7 +85,7 @@ def laplacian_smoothing(V: np.ndarray, F: np.ndarray, iterations: int = 10, lamb
     >>> bool(r.max() < 1.0)  # a sphere shrinks under Laplacian smoothing
     True
     """
-    X, F = validate_mesh(V, F)
+    X, F = mesh.check_arrays(V, F, copy=True)
     iterations = check_iterations(iterations, "iterations")
     lamb = check_positive(lamb, "lamb")
     if not isinstance(weights, str):
@@ -134,8 +134,8 @@ def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float 
     ------
     TypeError
         On non-numeric ``V`` / ``F`` or parameters of the wrong type.
-    ImdnetError
-        On bad shapes or indices, ``lamb <= 0``, ``mu >= -lamb`` or negative ``iterations``.
+    ValueError
+        On bad arrays (``sphparam.MeshTopologyError``), ``lamb <= 0``, ``mu >= -lamb`` or negative ``iterations``.
 
     Examples
     --------
@@ -146,7 +146,7 @@ def taubin_smoothing(V: np.ndarray, F: np.ndarray, lamb: float = 0.5, mu: float 
     >>> bool(shrink(taubin_smoothing(V, F)) < 0.1 * shrink(laplacian_smoothing(V, F, weights="uniform")))
     True
     """
-    X, F = validate_mesh(V, F)
+    X, F = mesh.check_arrays(V, F, copy=True)
     lamb = check_positive(lamb, "lamb")
     if isinstance(mu, bool) or not isinstance(mu, numbers.Real):
         raise TypeError(f"mu must be a real number, got {type(mu).__name__}")

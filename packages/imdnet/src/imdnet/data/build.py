@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,7 @@ __all__ = ["build_dataset", "build_shape", "find_meshes", "ShapeBuildError", "FO
 FORMAT = "imdnet-shape-1"
 
 #: The spherical parametrization new datasets are built with (recorded in every stored shape, then in the model
-#: files trained on them, and used by :func:`imdnet.pipeline.run` for that model): the plain symmetric-Dirichlet
+#: files trained on them, used by :func:`imdnet.pipeline.denoise_mesh` for that model): the plain symmetric-Dirichlet
 #: map. ``sphparam``'s default ``"isometric"`` map weights its stretch by the surface curvature, which on a
 #: *noisy* input follows the noise (docs/experiments.md); it is the better choice for remeshing clean meshes
 #: (``imd remesh``), this one for denoising.
@@ -128,11 +127,15 @@ def _job(args):
         return {"name": Path(out_file).stem, "status": "failed", "reason": str(e), "source": Path(src).name}
 
 
-def build_dataset(sources, out_dir, r: int = 6, workers: int = 1, seed: int = 0, progress=None) -> list[dict]:
+def build_dataset(sources, out_dir, r: int = 6, workers: int | None = None, seed: int = 0, progress=None,
+                  executor: str = "local", scheduler: str | None = None) -> list[dict]:
     """Build (or complete) a dataset folder from mesh files and folders of mesh files.
 
-    Shapes already present (loadable and built at this ``r``) are skipped, so a killed build is resumed by
-    running it again; every file is written atomically. Failures are recorded with their reason in
+    Every shape is one task (parametrize, check, write its file atomically), run in this process, in local
+    processes or on a ``dask.distributed`` cluster (:func:`imdnet.batch.run_jobs`); the files are the same bytes
+    whichever way they were made. Shapes already present (loadable and built at this ``r``) are skipped, so a
+    stopped build, or one whose worker died, is completed by running it again (the temporary files a killed
+    process left are removed first: one build per folder at a time). Failures are recorded with their reason in
     ``manifest.json`` and skipped.
 
     Parameters
@@ -140,47 +143,59 @@ def build_dataset(sources, out_dir, r: int = 6, workers: int = 1, seed: int = 0,
     sources : list of str or Path
         Mesh files and/or folders.
     out_dir : str or Path
-        Dataset folder (created).
+        Dataset folder (created). With a cluster: a path every worker sees, the same for all.
     r : int
         Icosphere level of the stored clean remeshing (training may remesh at another level).
-    workers : int
-        Parallel processes.
+    workers : int, optional
+        Parallel processes of this machine (default: 1; with ``executor="dask"`` and no ``scheduler``, one per
+        CPU core).
     seed : int
         Parametrization seed.
     progress : callable, optional
-        ``progress(done, total, row)`` after each shape.
+        ``progress(done, total, row)`` after each shape, in the order they finish.
+    executor : {"local", "dask"}
+        Where the shapes are built (``"dask"`` needs ``pip install 'imdnet[cluster]'``).
+    scheduler : str, optional
+        Address of a running ``dask.distributed`` scheduler (``"tcp://host:8786"``); without one, ``"dask"``
+        starts a ``LocalCluster``.
 
     Returns
     -------
     rows : list of dict
         One row per source shape: name, status (built / skipped / failed), reason or statistics.
+
+    Raises
+    ------
+    ImdnetError
+        A bad ``executor`` / ``workers`` / ``scheduler`` (before any work), or a scheduler that cannot be reached.
     """
+    from imdnet.batch import check_executor, run_jobs
+
+    check_executor(executor, workers, scheduler)
     out = Path(out_dir)
     files = find_meshes(sources)
     out.mkdir(parents=True, exist_ok=True)
+    for stale in out.glob(".*.tmp"):  # left by a process killed inside an atomic write
+        stale.unlink(missing_ok=True)
     taken: set = set()
     jobs, rows = [], []
     for f in files:
         target = out / f"{_shape_name(f, taken)}.npz"
         if _is_complete(target, r):
             rows.append({"name": target.stem, "status": "skipped", "source": f.name})
-        else:
-            jobs.append((str(f), str(target), r, seed))
+        else:  # absolute paths: a worker of a cluster need not share this process's working directory
+            jobs.append((str(f.resolve()), str(target.resolve()), r, seed))
     total = len(files)
     if progress:
         for row in rows:
             progress(len(rows), total, row)
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for row in pool.map(_job, jobs):
-                rows.append(row)
-                if progress:
-                    progress(len(rows), total, row)
-    else:
-        for job in jobs:
-            rows.append(_job(job))
-            if progress:
-                progress(len(rows), total, rows[-1])
+    for outcome in run_jobs(_job, jobs, executor=executor, workers=workers, scheduler=scheduler):
+        src, target = Path(jobs[outcome.index][0]), Path(jobs[outcome.index][1])
+        row = outcome.result if outcome.lost is None else \
+            {"name": target.stem, "status": "failed", "reason": f"{src.name}: {outcome.lost}", "source": src.name}
+        rows.append(row)
+        if progress:
+            progress(len(rows), total, row)
     rows.sort(key=lambda row: row["name"])
     if not any(x["status"] != "failed" for x in rows) and not (out / "manifest.json").exists():
         if not any(out.iterdir()):

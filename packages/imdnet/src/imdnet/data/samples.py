@@ -60,10 +60,31 @@ def split_shapes(names, val_fraction: float = 0.2, seed: int = 0) -> tuple[list[
 
 
 def load_shape(path) -> dict:
-    """Load a stored shape (see :func:`imdnet.data.build_shape`)."""
-    z = load_npz(path)
+    """Load the stored shape ``FOLDER/NAME.npz`` (see :func:`imdnet.data.build_shape`) of a dataset folder or of a
+    packed one (:func:`imdnet.data.pack_dataset`: read from its shard)."""
+    from .shards import shape_file
+
+    source = shape_file(path)
+    try:
+        z = load_npz(source)
+    finally:
+        if hasattr(source, "close"):
+            source.close()
     z["meta"] = json.loads(z["meta"].tobytes())
     return z
+
+
+def _load_meta(path) -> dict:
+    """The metadata of a stored shape (only that member is read)."""
+    from .shards import shape_file
+
+    source = shape_file(path)
+    try:
+        with np.load(source, allow_pickle=False) as z:
+            return json.loads(z["meta"].tobytes())
+    finally:
+        if hasattr(source, "close"):
+            source.close()
 
 
 class DenoisingSamples(torch.utils.data.Dataset):
@@ -78,7 +99,8 @@ class DenoisingSamples(torch.utils.data.Dataset):
     Parameters
     ----------
     files : list of Path
-        Stored shapes (``.npz`` from :func:`imdnet.data.build_dataset`).
+        Stored shapes ``FOLDER/NAME.npz`` (:func:`imdnet.data.build_dataset`; in a packed dataset,
+        :func:`imdnet.data.pack_dataset`, the same paths name the shapes in its shards).
     r : int
         Icosphere level of the samples.
     noise_levels : tuple of float
@@ -131,8 +153,8 @@ class DenoisingSamples(torch.utils.data.Dataset):
 
     @property
     def parametrization(self) -> str:
-        """The spherical map method (:func:`sphparam.parametrize`'s ``method``) the shapes were built with (loads
-        every shape; they are kept for the samples).
+        """The spherical map method (:func:`sphparam.parametrize`'s ``method``) the shapes were built with (reads
+        the metadata of every shape, not its arrays).
 
         Raises
         ------
@@ -141,7 +163,8 @@ class DenoisingSamples(torch.utils.data.Dataset):
         """
         from .build import stored_parametrization
 
-        maps = {stored_parametrization(self._shape(k)["meta"]) for k in range(len(self.files))}
+        maps = {stored_parametrization(self._shapes[k]["meta"] if k in self._shapes else _load_meta(f))
+                for k, f in enumerate(self.files)}
         if len(maps) > 1:
             raise ImdnetError(f"the stored shapes were built with different spherical maps ({', '.join(sorted(maps))})"
                              ": rebuild them with `imd dataset build`")

@@ -114,30 +114,27 @@ class EdgeTopology:
 
 
 def _validate_faces(faces: object) -> torch.Tensor:
-    """Return ``faces`` as a ``(F, 3)`` int64 torch tensor (numpy arrays and other int dtypes are coerced).
+    """Return ``faces`` as a new ``(F, 3)`` int64 tensor on its device, after the rules of
+    :func:`sphparam.mesh.check_faces` (the callers, which know the number of vertices, check the upper bound).
 
     Raises
     ------
     TypeError
-        If ``faces`` is neither a tensor nor an array, or its dtype is not an integer type.
-    ImdnetError
-        If the shape is not ``(F, 3)`` with ``F > 0`` or an index is negative.
+        If ``faces`` is neither a tensor nor an array, or (``sphparam.MeshTypeError``) its dtype is not an integer
+        type.
+    sphparam.MeshTopologyError
+        A ``ValueError``: if the shape is not ``(F, 3)`` with ``F > 0`` or an index is negative.
     """
-    if isinstance(faces, np.ndarray):
-        if faces.dtype == np.bool_ or not np.issubdtype(faces.dtype, np.integer):
-            raise TypeError(f"faces must be an integer array, got dtype {faces.dtype}")
-        faces = torch.tensor(np.asarray(faces, dtype=np.int64))  # copy: arrays may be read-only
-    elif isinstance(faces, torch.Tensor):
-        if faces.dtype == torch.bool or torch.is_floating_point(faces) or torch.is_complex(faces):
-            raise TypeError(f"faces must be an integer tensor, got {faces.dtype}")
-        faces = faces.to(torch.int64).contiguous()
+    from sphparam.mesh import check_faces  # here: it loads libigl and numba, which the losses need not
+
+    if isinstance(faces, torch.Tensor):
+        device = faces.device
+        faces = faces.detach().cpu().numpy()
+    elif isinstance(faces, np.ndarray):
+        device = torch.device("cpu")
     else:
         raise TypeError(f"faces must be a torch.Tensor or numpy array, got {type(faces).__name__}")
-    if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0:
-        raise ImdnetError(f"faces must be (F, 3) int with F > 0, got {tuple(faces.shape)}")
-    if bool((faces < 0).any()):
-        raise ImdnetError("faces must have non-negative vertex indices, got a negative index")
-    return faces
+    return torch.tensor(check_faces(faces, name="faces"), device=device)  # a copy: arrays may be read-only
 
 
 def _build_topology(faces: torch.Tensor) -> EdgeTopology:
@@ -234,9 +231,10 @@ def edge_topology(faces: object) -> EdgeTopology:
     ------
     TypeError
         If ``faces`` is not an integer tensor or array.
-    ImdnetError
-        If ``faces`` is not ``(F, 3)``, has a negative index or a face repeating a vertex, has a boundary or
-        non-manifold edge, or is not consistently oriented.
+    ValueError
+        If ``faces`` is not ``(F, 3)`` or has a negative index (``sphparam.MeshTopologyError``, the rules of
+        :func:`sphparam.mesh.check_faces`), or (:class:`~imdnet.ImdnetError`) has a face repeating a vertex, a
+        boundary or non-manifold edge, or is not consistently oriented.
 
     Examples
     --------
@@ -256,9 +254,9 @@ def edge_topology(faces: object) -> EdgeTopology:
                faces._version)
         owner = faces
     elif isinstance(faces, np.ndarray):
-        if faces.dtype == np.bool_ or not np.issubdtype(faces.dtype, np.integer):
-            raise TypeError(f"faces must be an integer array, got dtype {faces.dtype}")
-        data = np.ascontiguousarray(faces, dtype=np.int64)
+        from sphparam.mesh import check_faces  # here: it loads libigl and numba, which the losses need not
+
+        data = check_faces(faces, name="faces")
         key = ("numpy", data.shape, hashlib.blake2b(data.tobytes(), digest_size=16).hexdigest())
         owner = None
     else:

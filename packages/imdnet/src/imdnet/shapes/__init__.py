@@ -11,9 +11,9 @@ from .cadparts import CAD_N_VAL, CAD_SPLIT_SEED, CAD_VERTEX_RANGE, cad_split, pr
 from .catalog import FANDISK_PLANES, example_part, fandisk_like
 from .csg import MIN_ANGLE, N_VERTICES_RANGE, VERTEX_RANGE, cad_shape
 from .dataset import DEFAULT_KINDS, KINDS, LOWPOLY_VERTEX_RANGE, ply_bytes, shape_seed, synth_dataset, vertices_range
+from .isotropic import feature_edges, isotropic_remesh
 from .limbed import LIMBED_VERTEX_RANGE, limbed_shape
 from .quality import triangle_angles
-from .remesh import feature_edges, isotropic_remesh
 
 __all__ = [
     "CAD_N_VAL",

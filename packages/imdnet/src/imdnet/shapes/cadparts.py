@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import check_arrays
 
 from ._primitives import _edge_for
+from .isotropic import isotropic_remesh
 from .quality import triangle_angles
-from .remesh import _check_VF, isotropic_remesh
 
 __all__ = ["cad_split", "remesh_part", "prepare_cad", "CAD_SPLIT_SEED", "CAD_N_VAL", "CAD_VERTEX_RANGE"]
 
@@ -140,7 +141,7 @@ def remesh_part(V, F, n_vertices: int = 15000):
     import sphparam
 
     n_vertices = _check_n_vertices(n_vertices)
-    V, F = _check_VF(V, F)  # shapes, dtypes, finiteness and index range: before anything calls igl
+    V, F = check_arrays(V, F)  # shapes, dtypes, finiteness and index range: before anything calls igl
     V = V - V.mean(axis=0)
     V = V / np.linalg.norm(V.max(axis=0) - V.min(axis=0))
     area = igl.doublearea(V, F).sum() / 2

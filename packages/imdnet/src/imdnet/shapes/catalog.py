@@ -8,7 +8,7 @@ from imdnet.errors import ImdnetError
 from sphparam.mesh import doublearea
 
 from ._primitives import _edge_for, _manifold3d, _normalize, _segments, _solid, _to_arrays
-from .remesh import isotropic_remesh
+from .isotropic import isotropic_remesh
 
 __all__ = ["fandisk_like", "example_part", "FANDISK_PLANES"]
 

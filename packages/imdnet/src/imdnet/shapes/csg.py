@@ -27,8 +27,8 @@ from imdnet.errors import ImdnetError
 from sphparam.mesh import doublearea
 
 from ._primitives import _build_ops, _edge_for, _normalize, _to_arrays
+from .isotropic import isotropic_remesh
 from .quality import triangle_angles
-from .remesh import isotropic_remesh
 
 __all__ = ["cad_shape", "MIN_ANGLE", "VERTEX_RANGE", "N_VERTICES_RANGE"]
 

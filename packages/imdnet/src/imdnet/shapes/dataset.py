@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import check_arrays
 
 __all__ = ["synth_dataset", "shape_seed", "ply_bytes", "KINDS", "DEFAULT_KINDS", "LOWPOLY_VERTEX_RANGE",
            "vertices_range"]
@@ -90,12 +91,8 @@ def ply_bytes(V, F) -> bytes:
     >>> ply_bytes(np.eye(3), np.array([[0, 1, 2]]))[:15]
     b'ply\\nformat bina'
     """
-    V = np.asarray(V, dtype="<f8")
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise ImdnetError(f"V must be (n, 3), got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
-        raise ImdnetError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
+    V, F = check_arrays(V, F)
+    V = V.astype("<f8", copy=False)
     header = (
         "ply\nformat binary_little_endian 1.0\n"
         f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n"

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imdnet.errors import ImdnetError
-from sphparam.mesh import internal_angles
+from sphparam.mesh import check_arrays, internal_angles
 
 __all__ = ["triangle_angles"]
 
@@ -31,10 +30,5 @@ def triangle_angles(V, F) -> np.ndarray:
     >>> triangle_angles(np.eye(3), np.array([[0, 1, 2]])).round(6).tolist()
     [[60.0, 60.0, 60.0]]
     """
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise ImdnetError(f"V must be (n, 3), got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
-        raise ImdnetError(f"F must be (m, 3) with indices in [0, {len(V) - 1}], got {F.shape}")
+    V, F = check_arrays(V, F)
     return np.degrees(internal_angles(V, F))

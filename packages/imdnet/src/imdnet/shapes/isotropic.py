@@ -32,30 +32,22 @@ import math
 import numpy as np
 
 from imdnet.errors import ImdnetError
-from sphparam.mesh import face_cross, per_face_normals, per_vertex_normals, unique_edges
+from sphparam.mesh import check_arrays, face_cross, per_face_normals, per_vertex_normals, unique_edges
 
 __all__ = ["isotropic_remesh", "feature_edges"]
 
 
-def _check_VF(V, F) -> tuple[np.ndarray, np.ndarray]:
-    V = np.asarray(V)
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3 or len(V) < 4:
-        raise ImdnetError(f"V must be (n, 3) with n >= 4, got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or len(F) < 4:
-        raise ImdnetError(f"F must be (m, 3) with m >= 4, got {F.shape}")
-    if not np.issubdtype(F.dtype, np.integer):
-        raise TypeError(f"F must be an integer array, got dtype {F.dtype}")
-    if F.min() < 0 or F.max() >= len(V):
-        raise ImdnetError(f"F indices must lie in [0, {len(V) - 1}], got [{F.min()}, {F.max()}]")
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    if not np.isfinite(V).all():
-        raise ImdnetError("V must be finite")
-    return V, np.ascontiguousarray(F, dtype=np.int64)
+def _check_closed(V, F) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays checked by :func:`sphparam.mesh.check_arrays`, then at least the four faces of a closed surface."""
+    V, F = check_arrays(V, F)
+    if len(F) < 4:
+        raise ImdnetError(f"F must be a closed edge-manifold mesh, which has at least 4 faces, got {len(F)}")
+    return V, F
 
 
-def _unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges (k, 2) sorted per row, and for each the two adjacent faces (k, 2)."""
+def _edge_faces(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The :func:`sphparam.mesh.unique_edges` of a closed, consistently oriented edge-manifold mesh (the same rows in
+    the same order) and, for each, its two faces (k, 2); raise if ``F`` is not such a mesh."""
     he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     face = np.tile(np.arange(len(F)), 3)
     key = np.sort(he, axis=1)
@@ -94,10 +86,10 @@ def feature_edges(V, F, feature_angle: float = 30.0) -> np.ndarray:
     >>> len(feature_edges(V, F))  # every edge of a tetrahedron is sharp
     6
     """
-    V, F = _check_VF(V, F)
+    V, F = _check_closed(V, F)
     if not 0.0 < feature_angle < 180.0:
         raise ImdnetError(f"feature_angle must be in (0, 180) degrees, got {feature_angle}")
-    E, EF = _unique_edges(F)
+    E, EF = _edge_faces(F)
     N = per_face_normals(V, F)
     cos = np.einsum("ij,ij->i", N[EF[:, 0]], N[EF[:, 1]])
     return E[cos < np.cos(np.radians(feature_angle))]
@@ -307,7 +299,7 @@ class _Work:
     def flip_candidates(self, mode: str) -> list:
         """Edges whose flip helps, judged on the current mesh in one vectorised sweep (rechecked one by one)."""
         F = np.array([f for f in self.F if f is not None], dtype=np.int64)
-        E, EF = _unique_edges(F)
+        E, EF = _edge_faces(F)
         c = F[EF[:, 0]].sum(axis=1) - E.sum(axis=1)
         d = F[EF[:, 1]].sum(axis=1) - E.sum(axis=1)
         if mode == "valence":
@@ -384,7 +376,7 @@ def _relax(V, F, rank, feat, V0, F0, E0, lam=0.5, min_dot=0.5):
     import igl
 
     n = len(V)
-    E, _ = _unique_edges(F)
+    E = unique_edges(F)
     A = np.zeros((n, 3))
     deg = np.zeros(n)
     np.add.at(A, E[:, 0], V[E[:, 1]])
@@ -434,6 +426,20 @@ def _relax(V, F, rank, feat, V0, F0, E0, lam=0.5, min_dot=0.5):
         bv = np.unique(F[badf])
         Vn[bv] = V[bv]
     return Vn
+
+
+def _flip_edges(w: _Work, mode: str, min_dot: float, rounds: int) -> int:
+    """Up to ``rounds`` sweeps of the flips that help (``mode`` as in :meth:`_Work.try_flip`), stopping after a
+    sweep that flipped nothing; return how many edges were flipped."""
+    total = 0
+    for _ in range(rounds):
+        done = 0
+        for a, b in w.flip_candidates(mode):
+            done += w.try_flip(a, b, mode, min_dot)
+        total += done
+        if not done:
+            break
+    return total
 
 
 def _collapse_short(w: _Work, lo: float, hi: float, rounds: int, midpoint: bool) -> int:
@@ -492,6 +498,8 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
     ------
     ImdnetError
         If an argument is out of range or the mesh is not closed and edge-manifold.
+    sphparam.MeshTopologyError, sphparam.MeshTypeError
+        If the arrays break a rule of :func:`sphparam.mesh.check_arrays` (checked before anything calls libigl).
 
     Examples
     --------
@@ -503,7 +511,7 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
     >>> bool(np.allclose(np.abs(W).max(axis=1), 0.5))  # every vertex stays on the cube's surface
     True
     """
-    V, F = _check_VF(V, F)
+    V, F = _check_closed(V, F)
     if not (np.isfinite(target_edge) and target_edge > 0):
         raise ImdnetError(f"target_edge must be a positive length, got {target_edge}")
     if int(iterations) != iterations or iterations < 1:
@@ -530,22 +538,12 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
             for a, b in cand.tolist():
                 w.split(a, b)
         _collapse_short(w, lo, hi, rounds=2, midpoint=True)
-        for _ in range(3):
-            done = 0
-            for a, b in w.flip_candidates("valence"):
-                done += w.try_flip(a, b, "valence", 0.3)
-            if not done:
-                break
+        _flip_edges(w, "valence", 0.3, rounds=3)
         W, G, rank, feat = w.export()
         for _ in range(2 if it < iterations - 1 else 4):
             W = _relax(W, G, rank, feat, V0, F0, E0)
     w = _Work(W, G, rank, feat)
-    for _ in range(5):
-        done = 0
-        for a, b in w.flip_candidates("delaunay"):
-            done += w.try_flip(a, b, "delaunay", 0.9)
-        if not done:
-            break
+    _flip_edges(w, "delaunay", 0.9, rounds=5)
     W, G, rank, feat = w.export()
     W = _relax(W, G, rank, feat, V0, F0, E0, lam=0.3)
     # clean-up without further smoothing: projection can pull a vertex onto a nearby crease or corner;
@@ -553,9 +551,7 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
     w = _Work(W, G, rank, feat)
     for _ in range(2):
         n_col = _collapse_short(w, 0.5 * L, hi, rounds=2, midpoint=False)
-        n_flip = 0
-        for a, b in w.flip_candidates("delaunay"):
-            n_flip += w.try_flip(a, b, "delaunay", 0.9)
+        n_flip = _flip_edges(w, "delaunay", 0.9, rounds=1)
         if not (n_col or n_flip):
             break
     W, G, rank, feat = w.export()
