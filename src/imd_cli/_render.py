@@ -78,9 +78,11 @@ def principal_axes(V, F) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         Rows: unit axes, largest spread first, signs fixed: each axis has its largest coordinate positive,
         and the third is the cross product of the first two (a right-handed frame).
     """
-    V = np.asarray(V, dtype=np.float64)
-    T = V[np.asarray(F)]  # (m, 3, 3)
-    area = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+    from sphparam.mesh import doublearea
+
+    V, F = np.asarray(V, dtype=np.float64), np.asarray(F)
+    T = V[F]  # (m, 3, 3)
+    area = 0.5 * doublearea(V, F)
     w = area / area.sum() if area.sum() > 0 else np.full(len(T), 1.0 / len(T))
     C = T.mean(axis=1)
     centre = w @ C
@@ -240,6 +242,8 @@ def _matplotlib(path: Path, grid, size, cameras):
     import matplotlib.pyplot as plt
     from matplotlib.collections import PolyCollection
 
+    from sphparam.mesh import per_face_normals
+
     n_rows, n_cols = len(grid), max(len(row) for row in grid)
     fig = plt.figure(figsize=(size / 100 * n_cols, size / 100 * n_rows), dpi=100)
     title_pt, label_pt = TITLE_SIZE * size * 0.72, LABEL_SIZE * size * 0.72  # points at 100 dpi
@@ -252,10 +256,7 @@ def _matplotlib(path: Path, grid, size, cameras):
             ax = fig.add_axes((x0, y0, 1 / n_cols, 1 / n_rows))
             V, F = np.asarray(p["V"], dtype=np.float64), np.asarray(p["F"])
             Q = cam.project(V)
-            tri = V[F]
-            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-300
-            shade = 0.3 + 0.7 * np.abs(n @ light)
+            shade = 0.3 + 0.7 * np.abs(per_face_normals(V, F) @ light)
             if p.get("scalars") is not None:
                 s = np.asarray(p["scalars"], dtype=float)
                 s = s[F].mean(axis=1) if len(s) == len(V) else s

@@ -10,7 +10,8 @@ from imdnet.data import PARAMETRIZATION
 from imdnet.metrics import angular_error
 from imdnet.models import IMDNet
 from imdnet.noise import gaussian_normal_noise
-from imdnet.pipeline import TRANSFERS, denoise, denoise_icosphere, denoise_mesh, fit_to_normals
+from imdnet.pipeline import TRANSFERS, denoise, denoise_icosphere, denoise_mesh
+from sphparam.mesh import vertex_update
 from sphparam.remesh import remesh
 
 from .conftest import blob
@@ -102,18 +103,18 @@ def test_denoise_icosphere_returns_the_level_mesh(noisy_blob):
     assert Vi.shape == (icosphere.n_vertices(3), 3) and np.array_equal(Fi, icosphere.icosphere(3)[1])
 
 
-def test_fit_to_normals_recovers_a_plane_and_keeps_clean_meshes():
+def test_vertex_update_recovers_a_plane_and_keeps_clean_meshes():
     V, F = blob(1, level=3)
     n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    np.testing.assert_allclose(fit_to_normals(V, F, n, 5), V, atol=1e-12)  # already consistent: a fixed point
+    np.testing.assert_allclose(vertex_update(V, F, n, 5), V, atol=1e-12)  # already consistent: a fixed point
     noisy = gaussian_normal_noise(V, F, 0.3, seed=1)
-    fitted = fit_to_normals(noisy, F, n, 20)
+    fitted = vertex_update(noisy, F, n, 20)
     assert angular_error(fitted, V, F) < 0.5 * angular_error(noisy, V, F)
     movable = np.arange(len(V)) % 2 == 0
-    part = fit_to_normals(noisy, F, n, 20, movable=movable)
+    part = vertex_update(noisy, F, n, 20, movable=movable)
     assert np.array_equal(part[~movable], noisy[~movable]) and not np.allclose(part[movable], noisy[movable])
-    assert np.array_equal(fit_to_normals(noisy, F, n, 20, movable=np.ones(len(V), bool)), fitted)
+    assert np.array_equal(vertex_update(noisy, F, n, 20, movable=np.ones(len(V), bool)), fitted)
 
 
 def test_unreferenced_vertices_are_returned_unchanged(noisy_blob):

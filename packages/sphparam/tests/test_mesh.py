@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sphparam import SphparamError, mesh
-from sphparam.testing import igl_icosphere, star
+from sphparam.testing import igl_icosphere, star, tetrahedron
 
 
 @pytest.fixture(params=["sphere", "noisy_star"])
@@ -42,6 +42,25 @@ def test_vertex_normals_match_loop(VF):
         ref[[a, b, c]] += cr
     ref /= np.linalg.norm(ref, axis=1, keepdims=True)
     np.testing.assert_allclose(mesh.per_vertex_normals(V, F), ref, atol=1e-14)
+
+
+def test_normalize_rows_matches_loop():
+    X = np.random.default_rng(1).standard_normal((20, 3))
+    X[[3, 7]] = 0.0
+    fallback = np.full_like(X, 2.0)
+    U, W = mesh.normalize_rows(X), mesh.normalize_rows(X, fallback)
+    for i, x in enumerate(X):
+        norm = np.linalg.norm(x)
+        np.testing.assert_allclose(U[i], x / norm if norm > 0 else np.zeros(3), atol=1e-15)
+        np.testing.assert_array_equal(W[i], U[i] if norm > 0 else fallback[i])
+    assert not np.shares_memory(U, X)
+
+
+def test_signed_volume_of_a_tetrahedron_and_its_mirror():
+    V, F = tetrahedron()  # regular, inscribed in the cube [-1, 1]^3: a third of its volume 8
+    assert math.isclose(mesh.signed_volume(V, F), 8 / 3, rel_tol=1e-14)
+    assert math.isclose(mesh.signed_volume(V + [10.0, -3.0, 7.0], F), 8 / 3, rel_tol=1e-12)  # any position
+    assert math.isclose(mesh.signed_volume(V, F[:, ::-1]), -8 / 3, rel_tol=1e-14)  # faces pointing inwards
 
 
 def test_edges_and_adjacency_match_loops(VF):

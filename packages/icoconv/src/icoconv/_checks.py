@@ -8,7 +8,8 @@ import torch
 
 from .errors import IcoconvError
 
-__all__ = ["KINDS", "check_kind", "check_level", "check_positive_int", "check_choice", "check_field", "orientations"]
+__all__ = ["KINDS", "check_kind", "check_level", "check_positive_int", "check_choice", "check_bool", "check_field",
+           "orientations"]
 
 #: Number of orientation channels ``R`` of each field kind.
 KINDS = {"scalar": 1, "regular": 6}
@@ -50,6 +51,13 @@ def check_choice(value: object, name: str, choices: tuple) -> object:
     """Return ``value`` after checking it is one of ``choices``."""
     if value not in choices:
         raise IcoconvError(f"{name} must be one of {choices}, got {value!r}")
+    return value
+
+
+def check_bool(value: object, name: str) -> bool:
+    """Return ``value`` after checking it is a ``bool`` (a layer's switch; ``0`` / ``1`` are refused)."""
+    if not isinstance(value, bool):
+        raise TypeError(f"{name} must be a bool, got {type(value).__name__}")
     return value
 
 

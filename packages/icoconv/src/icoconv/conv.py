@@ -8,7 +8,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_choice, check_field, check_kind, check_level, check_positive_int, orientations
+from ._checks import (
+    check_bool,
+    check_choice,
+    check_field,
+    check_kind,
+    check_level,
+    check_positive_int,
+    orientations,
+)
 from ._tables import kernel_table
 from .pad import IcoPad
 from .vertex import VERTEX_MODES, VertexFix
@@ -76,12 +84,9 @@ class IcoConv(nn.Module):
         self.stride = check_choice(stride, "stride", (1, 2))
         self.r = check_level(r, "r", minimum=2 if stride == 2 else 1)
         self.r_out = self.r - 1 if stride == 2 else self.r
-        if not isinstance(bias, bool):
-            raise TypeError(f"bias must be a bool, got {type(bias).__name__}")
+        check_bool(bias, "bias")
         self.vertex_mode = check_choice(vertex_mode, "vertex_mode", VERTEX_MODES)
-        if not isinstance(fix_output, bool):
-            raise TypeError(f"fix_output must be a bool, got {type(fix_output).__name__}")
-        self.fix_output = fix_output
+        self.fix_output = check_bool(fix_output, "fix_output")
         self.r_in_orient, self.r_out_orient = orientations(in_kind), orientations(out_kind)
         table, n = kernel_table(in_kind, out_kind, kernel_size)
         self.register_buffer("table", torch.tensor(table.reshape(-1)), persistent=False)

@@ -6,7 +6,7 @@ import torch
 from torch import nn
 from torch.autograd.function import once_differentiable
 
-from ._checks import check_field, check_kind, check_positive_int, orientations
+from ._checks import check_bool, check_field, check_kind, check_positive_int, orientations
 
 __all__ = ["IcoBatchNorm", "IcoLayerNorm"]
 
@@ -113,9 +113,7 @@ class IcoBatchNorm(nn.Module):
         self.channels = check_positive_int(channels, "channels")
         self.kind = check_kind(kind)
         self.eps, self.momentum = float(eps), float(momentum)
-        if not isinstance(fuse_relu, bool):
-            raise TypeError(f"fuse_relu must be a bool, got {type(fuse_relu).__name__}")
-        self.fuse_relu = fuse_relu
+        self.fuse_relu = check_bool(fuse_relu, "fuse_relu")
         self.weight = nn.Parameter(torch.ones(channels)) if affine else None
         self.bias = nn.Parameter(torch.zeros(channels)) if affine else None
         self.track_running_stats = track_running_stats

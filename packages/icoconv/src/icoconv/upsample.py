@@ -6,7 +6,7 @@ import torch
 from torch import nn
 from torch.autograd.function import once_differentiable
 
-from ._checks import check_choice, check_field, check_kind, check_level
+from ._checks import check_bool, check_choice, check_field, check_kind, check_level
 from .pad import IcoPad
 from .vertex import VERTEX_MODES, VertexFix
 
@@ -88,9 +88,7 @@ class IcoUpsample(nn.Module):
         self.r = check_level(r, minimum=1, maximum=9)
         self.kind = check_kind(kind)
         self.vertex_mode = check_choice(vertex_mode, "vertex_mode", VERTEX_MODES)
-        if not isinstance(fix_output, bool):
-            raise TypeError(f"fix_output must be a bool, got {type(fix_output).__name__}")
-        self.fix_output = fix_output
+        self.fix_output = check_bool(fix_output, "fix_output")
         self.pad = IcoPad(self.r, kind, vertex_mode)
         self.vertex = VertexFix(self.r + 1, vertex_mode)
 

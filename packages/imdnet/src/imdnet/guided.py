@@ -40,6 +40,7 @@ from sphparam.mesh import (
     face_adjacency,
     face_centroids,
     mean_adjacent_distance,
+    normalize_rows,
     per_face_normals,
     per_vertex_normals,
     vertex_adjacency,
@@ -86,12 +87,6 @@ VERTEX_TOL = 1e-4
 MAX_VERTEX_ITERS = 20
 
 
-def _unit_rows(X: np.ndarray) -> np.ndarray:
-    """Rows scaled to unit length; zero rows stay zero."""
-    norm = np.linalg.norm(X, axis=1, keepdims=True)
-    return np.divide(X, norm, out=np.zeros_like(X), where=norm > 0)
-
-
 def face_guidance(S: np.ndarray, F: np.ndarray, r: int, normals: np.ndarray) -> np.ndarray:
     """The network's normal field over each user face: the mean of the field at four points of its footprint.
 
@@ -131,8 +126,8 @@ def face_guidance(S: np.ndarray, F: np.ndarray, r: int, normals: np.ndarray) -> 
     P = S[np.asarray(F)]  # (m, 3, 3)
     total = P.sum(axis=1)
     points = [total / 3.0] + [(4.0 * P[:, k] + total) / 6.0 for k in range(3)]
-    G = sum(transfer_back(int(r), _unit_rows(p), normals) for p in points)
-    return _unit_rows(G)
+    G = sum(transfer_back(int(r), normalize_rows(p), normals) for p in points)
+    return normalize_rows(G)
 
 
 def estimate_noise(V: np.ndarray, F: np.ndarray) -> float:
@@ -190,7 +185,7 @@ def offset_ratio(V: np.ndarray, F: np.ndarray) -> float:
     noise = np.abs(along - (A @ along) * inv)[used]
     i, j = sparse.triu(A).nonzero()
     e = V[j] - V[i]
-    nb = _unit_rows(Nv[i] + Nv[j])
+    nb = normalize_rows(Nv[i] + Nv[j])
     length = float(np.linalg.norm(e - np.einsum("ij,ij->i", e, nb)[:, None] * nb, axis=1).mean())
     return float(np.median(noise) / length) if length > 0 else 0.0
 

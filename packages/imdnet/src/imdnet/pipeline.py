@@ -13,7 +13,7 @@ import torch
 from imdnet.errors import ImdnetError
 
 __all__ = ["denoise", "denoise_icosphere", "DenoiseResult", "DEFAULT_MODEL", "from_pretrained", "load_default_model",
-           "denoise_mesh", "fit_to_normals", "TRANSFERS", "DEFAULT_REFINE"]
+           "denoise_mesh", "TRANSFERS", "DEFAULT_REFINE"]
 
 #: The shipped default model (see packages/imdnet/MODEL_CARD.md).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.safetensors"
@@ -313,20 +313,6 @@ class DenoiseResult:
         return per_face_normals(self._validated(V_other), self.validated_faces[face])
 
 
-def fit_to_normals(V: np.ndarray, F: np.ndarray, target: np.ndarray, iterations: int,
-                   movable: np.ndarray | None = None) -> np.ndarray:
-    """Move vertices so that face normals approach ``target`` (the classic normal-integration update).
-
-    ``p_i += 1/|F(i)| · Σ_{f ∋ i} n_f (n_f · (c_f − p_i))`` (Sun et al. 2007), ``iterations`` times, with
-    ``c_f`` the current face centroids and ``n_f`` the unit target normals; only ``movable`` vertices move.
-    The same update as the baselines' (:func:`sphparam.mesh.vertex_update`).
-    """
-    from sphparam.mesh import vertex_update
-
-    return vertex_update(np.asarray(V, dtype=np.float64), np.asarray(F), np.asarray(target, dtype=np.float64),
-                         iterations, movable)
-
-
 def denoise_mesh(V, F=None, model=None, *, r: int | None = None, seed: int = 0, device="cpu",
                  transfer: str = "guided", refine: int | None = None, strength="auto", sigma_n: float | None = None,
                  sigma_g: float | None = None, sigma_p: float | None = None, normal_iters: int | None = None,
@@ -353,9 +339,10 @@ def denoise_mesh(V, F=None, model=None, *, r: int | None = None, seed: int = 0, 
         about that noise. A result whose normals end farther from the network's field than the input's is
         refused and the filter weakened (:func:`imdnet.guided.refereed_filter`; ``notes`` says so).
     ``"normals"``
-        ``refine`` iterations of the normal-integration vertex update (:func:`fit_to_normals`) of every input
-        vertex, **from its noisy position**, towards the field itself (the iteration count is the fidelity
-        control: more iterations follow the field further, also where it is smoother than the true surface).
+        ``refine`` iterations of the normal-integration vertex update (:func:`sphparam.mesh.vertex_update`) of
+        every input vertex, **from its noisy position**, towards the field itself (the iteration count is the
+        fidelity control: more iterations follow the field further, also where it is smoother than the true
+        surface).
     ``"displacement"``
         Every input vertex falls in exactly one icosphere cell and is moved by the network's displacement of
         that cell (exact for one-vertex cells, whose sample *is* the vertex; the vertices of a multi-vertex cell
@@ -556,7 +543,7 @@ def _field_transfer(Vn, Fc, S, rm, y, transfer, refine) -> np.ndarray:
     out = Vn.copy() if transfer == "normals" else Vn + (y - rm.vertices)[rm.cell_of]
     if refine == 0:
         return out
-    from sphparam.mesh import per_vertex_normals
+    from sphparam.mesh import per_vertex_normals, vertex_update
     from sphparam.transfer import transfer_back
 
     centroids = S[Fc].mean(axis=1)
@@ -565,7 +552,7 @@ def _field_transfer(Vn, Fc, S, rm, y, transfer, refine) -> np.ndarray:
     target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-300)
     # "displacement": vertices alone in their cell already sit exactly where the network put their sample
     movable = None if transfer == "normals" else rm.cell_count[rm.cell_of] > 1
-    return fit_to_normals(out, Fc, target, refine, movable=movable)
+    return vertex_update(out, Fc, target, refine, movable=movable)
 
 
 def _to_user(V_in, out_clean, vmap, centre, scale) -> np.ndarray:

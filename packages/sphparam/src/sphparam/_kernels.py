@@ -85,6 +85,14 @@ def _corner(F, f, v):
     return 2
 
 
+@nb.njit(cache=_CACHE, inline="always")
+def _ring_face(F, vf, v, i):
+    """The ``i``-th face ``f`` around ``v``, the corner ``j`` of ``v`` in it and the two corners that follow."""
+    f = vf[v, i]
+    j = _corner(F, f, v)
+    return f, j, (j + 1) % 3, (j + 2) % 3
+
+
 @nb.njit(cache=_CACHE)
 def _vf_remove(vf, nvf, v, f):
     k = nvf[v]
@@ -105,11 +113,10 @@ def _vf_add(vf, nvf, v, f):
 # energy
 
 
-@nb.njit(cache=_CACHE)
-def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, st, wsd, warea, k2):
-    det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
-    if det <= DET_MIN:
-        return np.inf
+@nb.njit(cache=_CACHE, inline="always")
+def _distortion(ax, ay, az, bx, by, bz, cx, cy, cz, det, A, wa, wb, wc, st, wsd, warea, k2):
+    """The energy of a positive face (``det > DET_MIN``) without its barriers, and the quantities its gradient
+    reuses: ``(E, den, om, r, u)``."""
     den = 1.0 + ax * bx + ay * by + az * bz + bx * cx + by * cy + bz * cz + cx * ax + cy * ay + cz * az
     om = 2.0 * math.atan2(det, den)
     r = (k2 * A / om) ** 2
@@ -118,7 +125,15 @@ def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, st, wsd, war
     ec = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
     T = wa * ea + wb * eb + wc * ec
     u = T * r
-    E = A * (T * wsd[0] + st * u * wsd[1] + warea * k2 * (r + 1.0 / r))
+    return A * (T * wsd[0] + st * u * wsd[1] + warea * k2 * (r + 1.0 / r)), den, om, r, u
+
+
+@nb.njit(cache=_CACHE)
+def _face_energy(ax, ay, az, bx, by, bz, cx, cy, cz, A, wa, wb, wc, st, wsd, warea, k2):
+    det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+    if det <= DET_MIN:
+        return np.inf
+    E, _, om, _, _ = _distortion(ax, ay, az, bx, by, bz, cx, cy, cz, det, A, wa, wb, wc, st, wsd, warea, k2)
     return E + A * BETA * _barrier(ax * bx + ay * by + az * bz, bx * cx + by * cy + bz * cz,
                                    cx * ax + cy * ay + cz * az, om)
 
@@ -135,15 +150,7 @@ def _face_energy_grad_a(a, b, c, A, wa, wb, wc, st, wsd, warea, k2, g):
     det = ax * bcx + ay * bcy + az * bcz
     if det <= DET_MIN:
         return np.inf
-    den = 1.0 + ax * bx + ay * by + az * bz + bx * cx + by * cy + bz * cz + cx * ax + cy * ay + cz * az
-    om = 2.0 * math.atan2(det, den)
-    r = (k2 * A / om) ** 2
-    ea = (cx - bx) ** 2 + (cy - by) ** 2 + (cz - bz) ** 2
-    eb = (ax - cx) ** 2 + (ay - cy) ** 2 + (az - cz) ** 2
-    ec = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
-    T = wa * ea + wb * eb + wc * ec
-    u = T * r
-    E = A * (T * wsd[0] + st * u * wsd[1] + warea * k2 * (r + 1.0 / r))
+    E, den, om, r, u = _distortion(ax, ay, az, bx, by, bz, cx, cy, cz, det, A, wa, wb, wc, st, wsd, warea, k2)
     # dE/du = A st wsd1; du/dT = r, du/dom = T dr/dom = -2 u / om
     dE_du = A * st * wsd[1]
     dE_dom = dE_du * (-2.0 * u / om) + A * warea * k2 * (-2.0 * r / om + 2.0 / (r * om))
@@ -174,10 +181,7 @@ def _ring_energy(v, px, py, pz, S, F, vf, nvf, rest, wsd, warea, k2):
     """Energy of the faces around ``v`` with ``v`` placed at ``p``; inf if any is not positive."""
     E = 0.0
     for i in range(nvf[v]):
-        f = vf[v, i]
-        j = _corner(F, f, v)
-        jb = (j + 1) % 3
-        jc = (j + 2) % 3
+        f, j, jb, jc = _ring_face(F, vf, v, i)
         b = F[f, jb]
         c = F[f, jc]
         e = _face_energy(
@@ -197,10 +201,7 @@ def _ring_grad(v, S, F, vf, nvf, rest, wsd, warea, k2, g):
     g[2] = 0.0
     E = 0.0
     for i in range(nvf[v]):
-        f = vf[v, i]
-        j = _corner(F, f, v)
-        jb = (j + 1) % 3
-        jc = (j + 2) % 3
+        f, j, jb, jc = _ring_face(F, vf, v, i)
         E += _face_energy_grad_a(
             S[v], S[F[f, jb]], S[F[f, jc]], rest[f, 0], rest[f, 1 + j], rest[f, 1 + jb], rest[f, 1 + jc],
             rest[f, 4], wsd, warea, k2, g,

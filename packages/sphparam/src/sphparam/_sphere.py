@@ -16,7 +16,7 @@ def face_det(S: np.ndarray, F: np.ndarray) -> np.ndarray:
 def solid_angles(S: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Signed solid angle (spherical area) of each face, (m,) float64 (Van Oosterom–Strackee)."""
     a, b, c = S[F[:, 0]], S[F[:, 1]], S[F[:, 2]]
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    det = face_det(S, F)
     den = 1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum("ij,ij->i", c, a)
     return 2.0 * np.arctan2(det, den)
 

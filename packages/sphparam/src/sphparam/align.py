@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._sphere import face_areas
-from .errors import SphparamError
-from .mesh import check_arrays, face_cross
+from .mesh import check_arrays, check_points, face_centroids, face_cross
 
 __all__ = ["align"]
 
@@ -14,7 +13,7 @@ __all__ = ["align"]
 def _principal_frame(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Columns: area-weighted principal axes of the surface, largest first, signs by third moments."""
     A = face_areas(V, F)
-    C = (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
+    C = face_centroids(V, F)
     mu = (A[:, None] * C).sum(axis=0) / A.sum()
     X = C - mu
     cov = (A[:, None] * X).T @ X / A.sum()
@@ -68,6 +67,12 @@ def align(V, F, S, *, return_rotation: bool = False):
     Q : (3, 3) float64 array
         Only with ``return_rotation=True``.
 
+    Raises
+    ------
+    MeshTopologyError, MeshTypeError
+        The rules of :func:`sphparam.mesh.check_arrays` for ``V`` and ``F``, and for ``S`` (``(n, 3)``, real,
+        finite).
+
     Examples
     --------
     >>> import igl
@@ -77,9 +82,7 @@ def align(V, F, S, *, return_rotation: bool = False):
     True
     """
     V, F = check_arrays(V, F)
-    S = np.ascontiguousarray(S, dtype=np.float64)
-    if S.shape != V.shape:
-        raise SphparamError(f"S must be {V.shape}, got {S.shape}")
+    S = check_points(S, name="S", n=len(V))
     Q = _principal_frame(V, F).T @ _normal_fit(V, F, S)
     out = S @ Q.T
     return (out, Q) if return_rotation else out

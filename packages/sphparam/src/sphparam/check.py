@@ -7,7 +7,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import MeshTopologyError
-from .mesh import check_arrays
+from .mesh import check_arrays, doublearea, signed_volume
 
 __all__ = ["check_mesh"]
 
@@ -78,9 +78,7 @@ def _check_faces(V: np.ndarray, F: np.ndarray) -> None:
         )
 
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    area = 0.5 * doublearea(V, F)
     bbd2 = float(((V.max(axis=0) - V.min(axis=0)) ** 2).sum())
     degenerate = repeated | (area <= DEGENERATE_AREA_TOL * bbd2)
     count = int(degenerate.sum())
@@ -142,9 +140,7 @@ def _check_faces(V: np.ndarray, F: np.ndarray) -> None:
             "genus", f"Euler characteristic {chi} != 2: the mesh has genus {genus}, expected 0", count=genus
         )
 
-    c = V.mean(axis=0)
-    A, B, C = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
-    vol = float(np.einsum("ij,ij->i", A, np.cross(B, C)).sum() / 6.0)
+    vol = signed_volume(V, F)
     if vol <= 0:
         raise MeshTopologyError(
             "orientation",

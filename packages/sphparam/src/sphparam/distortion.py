@@ -7,8 +7,7 @@ import math
 import numpy as np
 
 from ._sphere import face_areas, face_det, solid_angles
-from .errors import SphparamError
-from .mesh import check_arrays, internal_angles
+from .mesh import check_arrays, check_points, internal_angles
 
 __all__ = ["distortion"]
 
@@ -61,6 +60,12 @@ def distortion(V, F, S) -> dict:
         angle|`` in degrees (0 = conformal);
         ``area_ratio_range`` ((2,) float64): min and max of ``sigma``.
 
+    Raises
+    ------
+    MeshTopologyError, MeshTypeError
+        The rules of :func:`sphparam.mesh.check_arrays` for ``V`` and ``F``, and for ``S`` (``(n, 3)``, real,
+        finite).
+
     Examples
     --------
     >>> import igl
@@ -70,9 +75,7 @@ def distortion(V, F, S) -> dict:
     (0, 0.0)
     """
     V, F = check_arrays(V, F)
-    S = np.ascontiguousarray(S, dtype=np.float64)
-    if S.shape != V.shape:
-        raise SphparamError(f"S must be {V.shape}, got {S.shape}")
+    S = check_points(S, name="S", n=len(V))
     A = face_areas(V, F)
     k = 4.0 * math.pi / A.sum()
     A = A * k

@@ -20,7 +20,7 @@ import scipy.sparse.linalg as spla
 from ._sphere import face_areas
 from .check import check_mesh
 from .errors import MeshTopologyError, SphparamError
-from .mesh import check_arrays
+from .mesh import check_arrays, signed_volume
 
 __all__ = ["MAX_FILL_AREA", "fill_holes"]
 
@@ -115,9 +115,7 @@ def fill_holes(V, F, *, max_fill_area: float = MAX_FILL_AREA):
         holes.append(len(loop))
         fill_area += a
     flipped = False
-    c = W.mean(axis=0)
-    A, B, C = W[G[:, 0]] - c, W[G[:, 1]] - c, W[G[:, 2]] - c
-    if np.einsum("ij,ij->i", A, np.cross(B, C)).sum() < 0:
+    if signed_volume(W, G) < 0:
         G = np.ascontiguousarray(G[:, [0, 2, 1]])
         flipped = True
     W = np.ascontiguousarray(W, dtype=np.float64)

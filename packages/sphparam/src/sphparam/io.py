@@ -10,8 +10,8 @@ import numpy as np
 
 from .errors import MeshIOError
 
-__all__ = ["MeshIOError", "load_mesh", "save_mesh", "atomic_write_bytes", "remove_temporary_files", "MESH_SUFFIXES",
-           "MAX_FACES", "MAX_COORDINATE", "MIN_EXTENT"]
+__all__ = ["MeshIOError", "load_mesh", "save_mesh", "ply_bytes", "atomic_write_bytes", "remove_temporary_files",
+           "MESH_SUFFIXES", "MAX_FACES", "MAX_COORDINATE", "MIN_EXTENT"]
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 #: Largest input accepted (faces). Parametrizing more is possible but memory- and time-hungry on a laptop;
@@ -407,7 +407,7 @@ def save_mesh(path, V, F, vertex_colors=None) -> None:
     elif suffix == ".off":
         data = _off_bytes(V, F)
     elif suffix == ".ply":
-        data = _ply_bytes(V, F, vertex_colors)
+        data = ply_bytes(V, F, vertex_colors)
     else:
         finite = np.abs(V[np.isfinite(V)])
         if finite.size and finite.max() > np.finfo(np.float32).max:
@@ -438,8 +438,25 @@ def _off_bytes(V: np.ndarray, F: np.ndarray) -> bytes:
     return ("\n".join(rows) + "\n").encode()
 
 
-def _ply_bytes(V: np.ndarray, F: np.ndarray, vertex_colors=None) -> bytes:
-    """A binary little-endian PLY file: ``double`` x y z (and ``uchar`` red green blue alpha), ``int`` faces."""
+def ply_bytes(V: np.ndarray, F: np.ndarray, vertex_colors=None) -> bytes:
+    """The bytes :func:`save_mesh` writes for ``.ply``: binary little-endian, ``double`` x y z (and ``uchar`` red
+    green blue alpha), ``int`` faces; identical arrays give identical bytes. Nothing is checked.
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+    F : (m, 3) int64 array
+    vertex_colors : (n, 3) or (n, 4) uint8 array, optional
+
+    Returns
+    -------
+    data : bytes
+
+    Examples
+    --------
+    >>> ply_bytes(np.eye(3), np.array([[0, 1, 2]]))[:15]
+    b'ply\\nformat bina'
+    """
     fields = [("xyz", "<f8", 3)]
     props = "property double x\nproperty double y\nproperty double z\n"
     if vertex_colors is not None:

@@ -26,8 +26,10 @@ __all__ = [
     "per_face_normals",
     "doublearea",
     "face_centroids",
+    "normalize_rows",
     "per_vertex_normals",
     "internal_angles",
+    "signed_volume",
     "unique_edges",
     "mean_edge_length",
     "face_adjacency",
@@ -356,6 +358,33 @@ def face_centroids(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
 
 
+def normalize_rows(X: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+    """The rows of ``X`` scaled to unit length; a row of norm zero (or NaN) becomes zero, or that row of ``fallback``.
+
+    Parameters
+    ----------
+    X : (k, d) float64 array
+        Vectors, one per row (not modified).
+    fallback : (k, d) float64 array, optional
+        The rows that replace those of ``X`` whose norm is not positive (default: zero rows).
+
+    Returns
+    -------
+    U : (k, d) float64 array
+        A new array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> normalize_rows(np.array([[3.0, 0.0, 4.0], [0.0, 0.0, 0.0]]))
+    array([[0.6, 0. , 0.8],
+           [0. , 0. , 0. ]])
+    """
+    norm = np.linalg.norm(X, axis=1, keepdims=True)  # (k, 1)
+    U = np.divide(X, norm, out=np.zeros_like(X), where=norm > 0)
+    return U if fallback is None else np.where(norm > 0, U, fallback)
+
+
 def per_vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals: the normalised sum of :func:`face_cross` over the incident faces.
 
@@ -382,8 +411,7 @@ def per_vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     N = np.zeros_like(V)
     for j in range(3):
         np.add.at(N, F[:, j], c)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+    return normalize_rows(N)
 
 
 def internal_angles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -414,6 +442,35 @@ def internal_angles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
         w = V[F[:, (j + 2) % 3]] - V[F[:, j]]
         out[:, j] = np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w))
     return out
+
+
+def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
+    """The volume a closed triangle mesh encloses: positive when its faces point outwards, negative when inwards.
+
+    The sum over the faces of the signed volumes of the tetrahedra they span with the mean vertex (any apex gives
+    the same value for a closed mesh; the mean keeps the terms small).
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions.
+    F : (m, 3) int64 array
+        Triangles of a closed mesh (for an open one the value depends on the apex).
+
+    Returns
+    -------
+    vol : float
+
+    Examples
+    --------
+    >>> import icosphere, numpy as np
+    >>> V, F = icosphere.icosphere(4)
+    >>> round(signed_volume(V, F) / (4 * np.pi / 3), 3), signed_volume(V, F[:, ::-1]) < 0  # a unit ball
+    (0.998, True)
+    """
+    c = V.mean(axis=0)
+    A, B, C = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
+    return float(np.einsum("ij,ij->i", A, np.cross(B, C)).sum() / 6.0)
 
 
 def unique_edges(F: np.ndarray) -> np.ndarray:

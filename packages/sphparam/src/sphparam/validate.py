@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .check import check_mesh
-from .mesh import check_arrays
+from .mesh import check_arrays, signed_volume
 
 __all__ = ["validate_mesh"]
 
@@ -78,9 +78,7 @@ def validate_mesh(V, F, *, orient: bool = False, merge_tol: float = 0.0):
     F = np.ascontiguousarray(new_index[F], dtype=np.int64)
     flipped = False
     if orient and F.shape[0] > 0:
-        c = V.mean(axis=0)
-        A, B, C = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
-        if np.einsum("ij,ij->i", A, np.cross(B, C)).sum() < 0:
+        if signed_volume(V, F) < 0:
             F = np.ascontiguousarray(F[:, [0, 2, 1]])
             flipped = True
     check_mesh(V, F)

@@ -18,6 +18,7 @@ from sphparam.mesh import (
     face_adjacency,
     face_centroids,
     mean_adjacent_distance,
+    normalize_rows,
     per_face_normals,
     vertex_update,
 )
@@ -27,10 +28,9 @@ from ._checks import check_iterations, check_positive
 __all__ = ["bilateral_normal_filter"]
 
 
-def _normalize_rows(S: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Rows of ``S`` scaled to unit length; rows with zero norm are taken from ``fallback``."""
-    norm = np.linalg.norm(S, axis=1, keepdims=True)  # (m, 1)
-    return np.where(norm > 0, S / np.where(norm > 0, norm, 1.0), fallback)
+def _rows(A: sparse.csr_matrix) -> np.ndarray:
+    """(nnz,) row index of every stored entry of a CSR matrix, in the order of ``A.indices``."""
+    return np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
 
 
 def _bnf_step(N: np.ndarray, nbr: sparse.csr_matrix, spatial: np.ndarray, sigma_s: float) -> np.ndarray:
@@ -53,11 +53,10 @@ def _bnf_step(N: np.ndarray, nbr: sparse.csr_matrix, spatial: np.ndarray, sigma_
     N_new : (m, 3) float64 array
         Faces whose weights all vanish keep their normal.
     """
-    rows = np.repeat(np.arange(nbr.shape[0]), np.diff(nbr.indptr))
-    cols = nbr.indices
+    rows, cols = _rows(nbr), nbr.indices
     d2 = np.sum((N[rows] - N[cols]) ** 2, axis=1)  # (nnz,)
     W = sparse.csr_matrix((spatial * np.exp(-0.5 * d2 / sigma_s**2), cols, nbr.indptr), shape=nbr.shape)
-    return _normalize_rows(W @ N, N)
+    return normalize_rows(W @ N, N)
 
 
 def bilateral_normal_filter(V: np.ndarray, F: np.ndarray, sigma_s: float = 0.35, normal_iters: int = 20,
@@ -137,8 +136,7 @@ def bilateral_normal_filter(V: np.ndarray, F: np.ndarray, sigma_s: float = 0.35,
         if not np.isfinite(sigma_c) or sigma_c <= 0:  # no edge-adjacent faces: nothing to filter against
             sigma_c = 1.0
     nbr = face_adjacency(F, n, "vertex")
-    rows = np.repeat(np.arange(nbr.shape[0]), np.diff(nbr.indptr))
-    cols = nbr.indices
+    rows, cols = _rows(nbr), nbr.indices
     d2 = np.sum((C[rows] - C[cols]) ** 2, axis=1)  # (nnz,)
     spatial = areas[cols] * np.exp(-0.5 * d2 / sigma_c**2)  # (nnz,)
     for _ in range(normal_iters):

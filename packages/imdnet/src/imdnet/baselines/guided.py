@@ -23,22 +23,18 @@ from sphparam.mesh import (
     face_adjacency,
     face_centroids,
     mean_adjacent_distance,
+    normalize_rows,
     per_face_normals,
     vertex_update,
 )
 
 from ._checks import check_iterations, check_positive
-from .bilateral import _normalize_rows
+from .bilateral import _rows
 
 __all__ = ["guided_normal_filter"]
 
 #: ε of the relative edge saliency R(P) = max φ / (ε + Σ φ) (value of the authors' code).
 SALIENCY_EPS = 1e-9
-
-
-def _rows(A: sparse.csr_matrix) -> np.ndarray:
-    """(nnz,) row index of every stored entry of a CSR matrix."""
-    return np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
 
 
 def _pattern(rows: np.ndarray, cols: np.ndarray, m: int) -> sparse.csr_matrix:
@@ -164,7 +160,7 @@ def _joint_bilateral_step(N: np.ndarray, G: np.ndarray, areas: np.ndarray, C: np
     dr2 = np.sum((G[rows] - G[cols]) ** 2, axis=1)
     w = areas[cols] * np.exp(-0.5 * ds2 / sigma_s**2) * np.exp(-0.5 * dr2 / sigma_r**2)
     W = sparse.csr_matrix((w, cols, nbr.indptr), shape=nbr.shape)
-    return _normalize_rows(W @ N, N)
+    return normalize_rows(W @ N, N)
 
 
 def guided_normal_filter(V: np.ndarray, F: np.ndarray, radius: float = 2.0, sigma_r: float = 0.35,

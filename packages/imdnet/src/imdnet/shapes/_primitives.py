@@ -1,4 +1,4 @@
-"""Private helpers shared by the shape generators: manifold3d solids, mesh extraction, normalisation."""
+"""Private helpers shared by the shape generators: manifold3d solids, mesh extraction, normalisation, remeshing."""
 
 from __future__ import annotations
 
@@ -7,6 +7,9 @@ import math
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.mesh import doublearea
+
+from .isotropic import isotropic_remesh
 
 
 def _segments(radius: float, seg_len: float) -> int:
@@ -103,3 +106,11 @@ def _edge_for(area: float, n_vertices: int) -> float:
     return math.sqrt(2.0 * area / (math.sqrt(3.0) * n_vertices))
 
 
+def _remesh_solid(part, target_edge: float | None, n_vertices: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """A manifold3d solid's mesh, normalised (:func:`_normalize`) and isotropically remeshed (5 iterations) at
+    ``target_edge``, or, when that is None, at the edge length that gives about ``n_vertices`` vertices."""
+    V, F = _to_arrays(part)
+    V = _normalize(V)
+    if target_edge is None:
+        target_edge = _edge_for(float(0.5 * doublearea(V, F).sum()), n_vertices)
+    return isotropic_remesh(V, F, float(target_edge), iterations=5)

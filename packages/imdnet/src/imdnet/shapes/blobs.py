@@ -8,6 +8,8 @@ import numpy as np
 
 from imdnet.errors import ImdnetError
 
+from ._primitives import _normalize
+
 __all__ = ["blob_shape"]
 
 
@@ -78,6 +80,4 @@ def blob_shape(seed: int, *, level: int | None = None, degree: int = 4, amplitud
     V = (np.exp(field)[:, None] * U) @ A.T
     if np.linalg.det(A) < 0:  # a reflection would turn the faces inside out
         V[:, 0] = -V[:, 0]
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    V = (V - (lo + hi) / 2) / float(np.linalg.norm(hi - lo))
-    return np.ascontiguousarray(V), np.ascontiguousarray(F)
+    return _normalize(V), np.ascontiguousarray(F)

@@ -5,10 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from imdnet.errors import ImdnetError
-from sphparam.mesh import doublearea
 
-from ._primitives import _edge_for, _manifold3d, _normalize, _segments, _solid, _to_arrays
-from .isotropic import isotropic_remesh
+from ._primitives import _manifold3d, _normalize, _remesh_solid, _segments, _solid
 
 __all__ = ["fandisk_like", "example_part", "FANDISK_PLANES"]
 
@@ -19,13 +17,17 @@ FANDISK_PLANES = np.array(
 )
 
 
+def _check_count(n_vertices) -> int:
+    """``n_vertices`` as an int after checking it is an integer in 1000..50000."""
+    if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
+        raise ImdnetError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+    return int(n_vertices)
+
+
 def _remeshed(part, n_vertices: int):
     import sphparam
 
-    V, F = _to_arrays(part)
-    V = _normalize(V)
-    area = float(0.5 * doublearea(V, F).sum())
-    W, G = isotropic_remesh(V, F, _edge_for(area, n_vertices), iterations=5)
+    W, G = _remesh_solid(part, None, n_vertices)
     sphparam.check_mesh(W, G)  # raises MeshTopologyError naming the failed test
     return _normalize(W), G
 
@@ -57,8 +59,7 @@ def fandisk_like(n_vertices: int = 8000):
     """
     m3 = _manifold3d()
 
-    if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
-        raise ImdnetError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+    n_vertices = _check_count(n_vertices)
     M = m3.Manifold
     L = 1.2 / np.sqrt(n_vertices)  # segment length guess for facet resolution (units before normalisation)
     # profile in (x, z), extruded along y; slanted roof from (0.2, 0.9) down to (1.0, 0.2): normal (0.7, 0, 0.8),
@@ -68,7 +69,7 @@ def fandisk_like(n_vertices: int = 8000):
     cut = _solid("cyl", {"rad": 0.35, "h": 1.6}, L).rotate([90, 0, 0]).translate([0.85, 0.0, 0.55])
     ridge = _solid("cyl", {"rad": 0.22, "h": 0.9}, L).rotate([90, 0, 0]).translate([-0.45, 0.0, 0.88])
     part = (body - cut) + ridge
-    return _remeshed(part, int(n_vertices))
+    return _remeshed(part, n_vertices)
 
 
 def example_part(n_vertices: int = 6000):
@@ -94,8 +95,7 @@ def example_part(n_vertices: int = 6000):
     """
     m3 = _manifold3d()
 
-    if int(n_vertices) != n_vertices or not 1000 <= n_vertices <= 50000:
-        raise ImdnetError(f"n_vertices must be an integer in 1000..50000, got {n_vertices}")
+    n_vertices = _check_count(n_vertices)
     M = m3.Manifold
     L = 2.0 / np.sqrt(n_vertices)
     plate = _solid("rbox", {"size": [2.0, 1.2, 0.35], "r": 0.08}, L)
@@ -105,4 +105,4 @@ def example_part(n_vertices: int = 6000):
     pocket = M.cube([0.3, 0.5, 0.3], True).translate([-0.05, 0.0, 0.25])
     dimple = M.sphere(0.12, _segments(0.12, L)).translate([-0.7, 0.0, 0.62])
     part = plate + boss + cone + block - pocket - dimple
-    return _remeshed(part, int(n_vertices))
+    return _remeshed(part, n_vertices)

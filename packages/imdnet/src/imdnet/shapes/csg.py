@@ -24,10 +24,8 @@ import math
 import numpy as np
 
 from imdnet.errors import ImdnetError
-from sphparam.mesh import doublearea
 
-from ._primitives import _build_ops, _edge_for, _normalize, _to_arrays
-from .isotropic import isotropic_remesh
+from ._primitives import _build_ops, _edge_for, _normalize, _remesh_solid
 from .quality import triangle_angles
 
 __all__ = ["cad_shape", "MIN_ANGLE", "VERTEX_RANGE", "N_VERTICES_RANGE"]
@@ -98,17 +96,13 @@ def _draw_part(rng: np.random.Generator) -> list:
     return ops
 
 
-def _finish(part, target_edge, n_vertices, iterations=5):
+def _finish(part, target_edge, n_vertices):
     """Normalise (bbox diagonal 1, centred), remesh, check; return (V, F) or None when rejected."""
     import sphparam
 
     if part is None or part.is_empty() or part.genus() != 0 or len(part.decompose()) != 1:
         return None
-    V, F = _to_arrays(part)
-    V = _normalize(V)
-    area = float(0.5 * doublearea(V, F).sum())
-    L = float(target_edge) if target_edge is not None else _edge_for(area, n_vertices)
-    W, G = isotropic_remesh(V, F, L, iterations=iterations)
+    W, G = _remesh_solid(part, target_edge, n_vertices)
     try:
         sphparam.check_mesh(W, G)
     except sphparam.MeshTopologyError:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from imdnet.errors import ImdnetError
+from sphparam.io import ply_bytes as _ply_bytes
 from sphparam.mesh import check_arrays
 
 __all__ = ["synth_dataset", "shape_seed", "ply_bytes", "KINDS", "DEFAULT_KINDS", "LOWPOLY_VERTEX_RANGE",
@@ -72,7 +73,9 @@ def shape_seed(seed: int, index: int) -> int:
 
 
 def ply_bytes(V, F) -> bytes:
-    """A binary little-endian PLY file (double coordinates, int32 indices) as bytes.
+    """A binary little-endian PLY file (double coordinates, int32 indices) as bytes, after checking the arrays.
+
+    The bytes of :func:`sphparam.save_mesh` for ``.ply`` (:func:`sphparam.io.ply_bytes`).
 
     Parameters
     ----------
@@ -92,16 +95,7 @@ def ply_bytes(V, F) -> bytes:
     b'ply\\nformat bina'
     """
     V, F = check_arrays(V, F)
-    V = V.astype("<f8", copy=False)
-    header = (
-        "ply\nformat binary_little_endian 1.0\n"
-        f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n"
-        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
-    ).encode("ascii")
-    rec = np.zeros(len(F), dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    rec["n"] = 3
-    rec["i"] = F
-    return header + V.tobytes() + rec.tobytes()
+    return _ply_bytes(V, F)
 
 
 def _ply_counts(path: Path) -> tuple[int, int]:
