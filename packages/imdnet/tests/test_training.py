@@ -306,3 +306,19 @@ def test_model_file_errors(tmp_path):
     torch.save(net.state_dict(), tmp_path / "pickle.pt")
     with pytest.raises(ModelFileError):
         load_model(Path(tmp_path / "pickle.pt"))
+
+
+def test_batches_made_ahead_by_loader_processes_equal_the_in_process_ones(tiny_dataset):
+    """What a GPU run uses (`_loader_workers` > 0 on cuda): the same tensors, in the same order, as on the CPU."""
+    from imdnet.data import DenoisingSamples
+    from imdnet.training import _loader_workers, _stream
+
+    ds = DenoisingSamples(sorted(Path(tiny_dataset).glob("*.npz")), 2, (0.1, 0.5), 3, seed=5)
+    ds.set_epoch(2)
+    batches = [[0, 7, 3], [11], [4, 5]]
+    here = list(_stream(ds, batches, "cpu", 0))
+    ahead = list(_stream(ds, batches, "cpu", 2))
+    assert len(here) == len(ahead) == 3 and [len(b[0]) for b in ahead] == [3, 1, 2]
+    for a, b in zip(here, ahead, strict=True):
+        assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert _loader_workers(torch.device("cpu")) == 0

@@ -105,3 +105,18 @@ def test_checks():
         with pytest.raises(SphparamError, match=r"V must be \(n, 3\) and F \(m, 3\)"):
             mesh.per_face_normals(bad_V, bad_F)
     assert mesh.per_face_normals(V, F[:0]).shape == (0, 3)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_unique_edges_equals_the_row_unique_of_the_sorted_half_edges(seed):
+    """The 1-D key path against the plain definition, on random faces with repeats and degenerate triangles."""
+    rng = np.random.default_rng(seed)
+    F = rng.integers(0, [5, 40, 100_000][seed], size=(300, 3))
+    half = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    want = np.unique(np.sort(half, axis=1), axis=0)
+    got = mesh.unique_edges(F)
+    assert got.dtype == np.int64 and np.array_equal(got, want)
+
+
+def test_unique_edges_of_no_face_is_empty():
+    assert mesh.unique_edges(np.zeros((0, 3), dtype=np.int64)).shape == (0, 2)

@@ -210,13 +210,37 @@ def _batches(order: np.ndarray, batch_size: int):
     return [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
 
 
-def _collate(ds: DenoisingSamples, idx, device):
-    """The samples ``idx`` stacked: noisy and clean positions on ``device``, ``(B, N_v, 3)``, and their noise levels."""
-    items = [ds[int(i)] for i in idx]
-    noisy = torch.stack([a for a, _, _ in items]).to(device)
-    clean = torch.stack([b for _, b, _ in items]).to(device)
-    level = torch.stack([c for _, _, c in items])
-    return noisy, clean, level
+def _stack(items):
+    """Samples ``[(noisy, clean, b), ...]`` stacked into ``(B, N_v, 3)``, ``(B, N_v, 3)`` and ``(B,)`` tensors."""
+    return tuple(torch.stack(column) for column in zip(*items, strict=True))
+
+
+def _loader_workers(device: torch.device) -> int:
+    """Processes that make the samples ahead of a GPU (none on the CPU, whose cores the step itself uses): the
+    cores of this node shared by its ranks, one left to each rank, at most 8 per rank."""
+    if device.type != "cuda":
+        return 0
+    ranks_here = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
+    return max(1, min(8, (os.cpu_count() or 2) // max(1, ranks_here) - 1))
+
+
+def _stream(ds: DenoisingSamples, index_batches, device, workers: int = 0):
+    """The batches of sample indices ``index_batches``, in order, as ``(noisy, clean, b)`` on ``device``.
+
+    With ``workers > 0`` they are made ahead by a ``torch.utils.data.DataLoader`` of that many processes; the
+    samples depend only on ``(seed, epoch, index)``, so the batches are the same as with ``workers = 0``.
+    """
+    device = torch.device(device)
+    if workers == 0:
+        for idx in index_batches:
+            noisy, clean, level = _stack([ds[int(i)] for i in idx])
+            yield noisy.to(device), clean.to(device), level
+        return
+    loader = torch.utils.data.DataLoader(ds, batch_sampler=[[int(i) for i in idx] for idx in index_batches],
+                                         num_workers=workers, collate_fn=_stack, pin_memory=device.type == "cuda",
+                                         prefetch_factor=4)
+    for noisy, clean, level in loader:
+        yield noisy.to(device, non_blocking=True), clean.to(device, non_blocking=True), level
 
 
 @torch.no_grad()
@@ -232,8 +256,9 @@ def evaluate(model: IMDNet, ds: DenoisingSamples, faces: torch.Tensor, alpha: fl
     was_training = model.training
     model.eval()
     rows = []
-    for idx in _batches(np.arange(len(ds)), batch_size):
-        noisy, clean, level = _collate(ds, idx, device)
+    index_batches = _batches(np.arange(len(ds)), batch_size)
+    for idx, (noisy, clean, level) in zip(index_batches, _stream(ds, index_batches, device,
+                                                                 _loader_workers(torch.device(device))), strict=True):
         pred = model(noisy)
         loss = total_loss(pred, clean, topo, alpha, beta=beta).total.item()
         ea = torch.as_tensor(angular_error(pred, clean, faces)).reshape(-1).cpu()
@@ -350,12 +375,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
         batches = _epoch_batches(train_ds, cfg, epoch, world)
         model.train()
         losses = []
+        mine = [idx[rank::world] for idx in batches]
+        stream = _stream(train_ds, [m for m in mine if len(m)], device, _loader_workers(device))
         for step, idx in enumerate(batches):
-            ts = time.perf_counter()
-            mine = idx[rank::world]
-            if len(mine) == 0:
+            if len(mine[step]) == 0:
                 continue
-            noisy, clean, _ = _collate(train_ds, mine, device)
+            ts = time.perf_counter()
+            noisy, clean, _ = next(stream)
             losses.append(_step(net, opt, scaler, noisy, clean, topo, cfg, device, epoch, step))
             state["step"] += 1
             if progress and rank == 0:

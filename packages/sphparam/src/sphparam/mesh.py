@@ -496,8 +496,12 @@ def unique_edges(F: np.ndarray) -> np.ndarray:
            [1, 3],
            [2, 3]])
     """
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])  # (3m, 2) half-edges
-    return np.unique(np.sort(E, axis=1), axis=0)
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)  # (3m, 2) half-edges
+    if len(E) == 0:
+        return E.astype(np.int64)
+    base = np.int64(E.max()) + 1  # one int64 key per edge, ordered as the rows: a 1-D unique (much faster)
+    keys = np.unique(E[:, 0].astype(np.int64) * base + E[:, 1])
+    return np.stack([keys // base, keys % base], axis=1)
 
 
 def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
