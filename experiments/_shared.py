@@ -9,6 +9,7 @@ import numpy as np
 
 from imdnet.data import PARAMETRIZATION
 from sphparam import parametrize
+from sphparam.mesh import bbox_normalization
 
 #: The project's shared meshes (``../shared/data/meshes`` beside the checkout, with its manifest.json).
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
@@ -27,8 +28,8 @@ def noisy_map(name: str, noisy: np.ndarray, F: np.ndarray, b: float, seed: int, 
         S = np.load(path)
         if S.shape == noisy.shape:
             return S
-    lo, hi = noisy.min(axis=0), noisy.max(axis=0)
-    S = parametrize((noisy - (lo + hi) / 2) / np.linalg.norm(hi - lo), F, method=method, seed=0)
+    centre, scale = bbox_normalization(noisy)
+    S = parametrize((noisy - centre) / scale, F, method=method, seed=0)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npy")

@@ -39,14 +39,15 @@ from imdnet.pipeline import DEFAULT_MODEL, denoise_mesh
 from imdnet.shapes import cad_shape
 from sphparam import hausdorff, validate_mesh
 from sphparam.io import load_mesh, save_mesh
+from sphparam.mesh import bbox_normalization
 
 METHODS = ("noisy", "imd", "normals", "bnf", "gnf")
 
 
 def normalised(V: np.ndarray) -> np.ndarray:
     """``V`` with its bounding box centred at 0 and a bounding-box diagonal of 1."""
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    return (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
+    centre, scale = bbox_normalization(V)
+    return (V - centre) / scale
 
 
 def shapes(args, info) -> list[tuple[str, str, np.ndarray, np.ndarray]]:

@@ -85,6 +85,8 @@ def test_pack_then_eval_reads_the_shards_like_the_folder(src, tmp_path):
     res = runner.invoke(app, ["dataset", "pack", str(data), "-o", str(packed), "--shard-size", "2"])
     assert res.exit_code == 0, (res.output, res.stderr)
     assert res.stdout.strip() == f"3 shapes in 2 shards → {packed}"
+    assert res.stderr.splitlines() == [f"[1/2] packed {packed / 'shards' / '00000.zip'}",  # a line per shard
+                                       f"[2/2] packed {packed / 'shards' / '00001.zip'}"]
     assert _files(packed) == ["manifest.json", "shards", "shards/00000.zip", "shards/00001.zip"]
     assert json.loads((packed / "manifest.json").read_text())["shapes"] == ["b0", "b1", "b2"]
     model = tmp_path / "m.safetensors"
@@ -110,3 +112,24 @@ def test_bad_packs_are_one_line(src, tmp_path, args, message):
     before = _files(tmp_path), _files(src)
     _one_line(runner.invoke(app, ["dataset", "pack", str(data), *filled]), message)
     assert (_files(tmp_path), _files(src)) == before
+
+
+@pytest.mark.parametrize("damage", ["corrupt shard", "invalid manifest", "stopped pack"])
+def test_a_damaged_or_incomplete_pack_is_one_line_naming_the_file(src, tmp_path, damage):
+    """`imd eval` and `imd dataset pack` on a pack whose shard or manifest is damaged, or whose pack was stopped."""
+    data, packed = tmp_path / "data", tmp_path / "packed"
+    assert runner.invoke(app, ["dataset", "build", str(src), "-o", str(data), "-r", "2"]).exit_code == 0
+    assert runner.invoke(app, ["dataset", "pack", str(data), "-o", str(packed), "--shard-size", "2"]).exit_code == 0
+    if damage == "corrupt shard":
+        (packed / "shards" / "00000.zip").write_bytes(b"\0" * 100)
+        message = f"{packed / 'shards' / '00000.zip'}: damaged shard"
+    elif damage == "invalid manifest":
+        (packed / "manifest.json").write_text("{not json")
+        message = f"{packed / 'manifest.json'}: unreadable manifest"
+    else:
+        (packed / "manifest.json").unlink()
+        message = f"{packed}: not a complete packed dataset"
+    model = tmp_path / "m.safetensors"
+    save_model(model, IMDNet(r=2, widths=(2, 2)))
+    _one_line(runner.invoke(app, ["eval", str(model), str(packed), "--split", "all"]), message)
+    _one_line(runner.invoke(app, ["dataset", "pack", str(packed), "-o", str(tmp_path / "again")]), message)

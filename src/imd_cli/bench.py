@@ -13,7 +13,6 @@ import csv
 import io
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import typer
@@ -380,32 +379,19 @@ def _at_most(paths: list[Path], max_vertices: int) -> tuple[list[Path], list[dic
 
 
 def _run_jobs(jobs: list[dict], workers: int, console, errors: list) -> None:
-    """Every mesh's missing cells (:func:`_mesh_job`), in this process or in ``workers`` worker processes; each
-    mesh's outcome reported as it ends, the failures added to ``errors``."""
+    """Every mesh's missing cells (:func:`_mesh_job`), in this process or in ``workers`` worker processes
+    (:func:`imdnet.batch.run_jobs`); each mesh's outcome reported as it ends, the failures added to ``errors``."""
+    from imdnet.batch import run_jobs
+
     from ._kernels import DENOISE_STAGES, compile_notice
 
     compile_notice(console, DENOISE_STAGES["guided"])
-    if workers == 1:
-        for res in (_mesh_job(j) for j in jobs):
-            _report(console, res, errors)
-        return
-    import multiprocessing
-
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=worker_signals) as pool:
-        futures = {pool.submit(_mesh_job, j): j["mesh"] for j in jobs}
-        try:
-            for fut in as_completed(futures):
-                try:
-                    res = fut.result()
-                except Exception as e:  # noqa: BLE001 - a crashed worker (e.g. killed for memory)
-                    res = {"mesh": futures[fut], "done": 0, "error": f"worker crashed: {type(e).__name__}: {e}"}
-                _report(console, res, errors)
-        except BaseException:  # Ctrl-C or a signal: no further mesh starts, the running ones stop now
-            pool.shutdown(wait=False, cancel_futures=True)
-            for child in multiprocessing.active_children():
-                child.terminate()  # worker_signals: ends at once, leaving no temporary file
-            raise
+    # worker_signals: the SIGTERM that ends the workers on Ctrl-C or an error ends each at once, leaving no
+    # temporary file
+    for outcome in run_jobs(_mesh_job, jobs, workers=workers, initializer=worker_signals, start_method="spawn"):
+        res = outcome.result if outcome.lost is None else \
+            {"mesh": jobs[outcome.index]["mesh"], "done": 0, "error": outcome.lost}
+        _report(console, res, errors)
 
 
 def _partial_failure(errors: list[dict], n_meshes: int, out: Path) -> None:

@@ -107,16 +107,24 @@ def pack_command(
 
     `imd train` and `imd eval` read a packed dataset as they read the folder, with the same samples; each shape is
     read from its shard directly (random access), by any number of processes at once. Written atomically: a pack
-    that was stopped is completed by running it again.
+    that was stopped leaves no manifest (OUT is refused as incomplete) and is completed by running it again. A line
+    per shard written goes to stderr.
     """
+    from rich.console import Console
+
     with user_errors():
         from imdnet.data import pack_dataset
 
         if shard_size < 1:
             raise UserError(f"--shard-size must be >= 1, got {shard_size}")
         check_output_folder(out, "--out")
+        progress_console = Console(stderr=True)
+
+        def progress(done, total, shard):
+            progress_console.print(f"[{done}/{total}] packed {shard}", highlight=False, markup=False, soft_wrap=True)
+
         with removing_new_folder(out):
-            manifest = pack_dataset(src, out, shard_size=shard_size)
+            manifest = pack_dataset(src, out, shard_size=shard_size, progress=progress)
     typer.echo(f"{len(manifest['shapes'])} shapes in {len(manifest['shards'])} shards → {out}")
 
 

@@ -140,23 +140,18 @@ def eval_command(
                               help="Shapes of the model's split, or every shape."),
 ) -> None:
     """Print E_θ / E_D per noise level on a dataset (remeshing domain)."""
-    import json
-
     from rich.console import Console
     from rich.table import Table
 
     with user_errors():
         import icosphere
         from imdnet.checkpoint import load_model
-        from imdnet.data import DenoisingSamples
+        from imdnet.data import DenoisingSamples, read_manifest
         from imdnet.training import evaluate
 
         path = model / "best.safetensors" if model.is_dir() else model
         net, info = load_model(path)
-        names = json.loads((data / "manifest.json").read_text())["shapes"] if (data / "manifest.json").is_file() \
-            else None
-        if names is None:
-            raise UserError(f"{data}: not a dataset folder (manifest.json missing)")
+        names = read_manifest(data)["shapes"]
         if split != "all":
             key = f"{split}_shapes"
             if key not in info:

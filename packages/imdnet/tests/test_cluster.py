@@ -1,10 +1,12 @@
 """The batch engine (imdnet.batch): local processes and dask.distributed give the same dataset, a worker killed
 mid-build loses nothing once the build is run again, and without dask the executor is refused in one line."""
 
+import multiprocessing
 import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -93,14 +95,63 @@ def test_dask_builds_the_same_files_and_a_killed_worker_loses_nothing(six_shapes
     assert _files(out) == _files(ref)  # every shape file and the manifest byte-identical; no temporary file
 
 
-def test_local_pool_reports_a_dead_worker_and_propagates_an_error():
+def _square_or_die(k):
+    """A job: ``k * k`` after a moment; job 3 kills its process halfway (as the OOM killer would)."""
+    time.sleep(0.1)
+    if k == 3:
+        os._exit(9)
+    time.sleep(0.1)
+    return k * k
+
+
+def _workers():
+    return [c for c in multiprocessing.active_children() if c.name == "imdnet-batch-worker"]
+
+
+def test_a_dead_local_worker_loses_its_own_job_only():
+    """8 jobs on 2 processes: the one whose process dies is lost, the other running one and those queued finish."""
+    outcomes = list(run_jobs(_square_or_die, range(8), workers=2, start_method="fork"))
+    assert sorted(outcomes, key=lambda o: o.index) == [Outcome(3, lost=WORKER_LOST) if k == 3 else Outcome(k, k * k)
+                                                       for k in range(8)]
     outcomes = list(run_jobs(os._exit, [3, 3], workers=2, start_method="fork"))
     assert sorted(o.index for o in outcomes) == [0, 1] and {o.lost for o in outcomes} == {WORKER_LOST}
     assert sorted(run_jobs(abs, [-1, 2, -3], workers=2, start_method="fork"), key=lambda o: o.index) == \
         [Outcome(0, 1), Outcome(1, 2), Outcome(2, 3)]
     assert list(run_jobs(abs, [-4])) == [Outcome(0, 4)]  # in this process
-    with pytest.raises(ValueError, match="invalid literal"):
-        list(run_jobs(int, ["1", "x"], workers=2, start_method="fork"))
+    assert not _workers()
+
+
+def test_a_failing_or_stopped_local_run_ends_its_own_processes_only():
+    other = multiprocessing.get_context("fork").Process(target=time.sleep, args=(60,))  # not the pool's
+    other.start()
+    try:
+        with pytest.raises(ValueError, match="invalid literal") as info:
+            list(run_jobs(int, ["1", "x", "2", "3"], workers=2, start_method="fork"))
+        assert "Traceback" in str(info.value.__cause__)  # the worker's traceback
+        assert not _workers() and other.is_alive()
+        outcomes = run_jobs(time.sleep, [0, 30, 30], workers=2, start_method="fork")
+        assert next(outcomes).index == 0
+        outcomes.close()  # the caller stops (as Ctrl-C does): the running 30 s jobs end now
+        assert not _workers() and other.is_alive()
+    finally:
+        other.terminate()
+        other.join()
+
+
+def test_a_scheduler_lost_mid_run_is_one_error_naming_it():
+    pytest.importorskip("dask.distributed")
+    import dask
+    from dask.distributed import LocalCluster
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):  # the client's reconnection gives up soon
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
+        address, seen = cluster.scheduler_address, []
+        with pytest.raises(ImdnetError, match=f"scheduler {address}: connection lost or jobs cancelled while they "
+                                              r"ran \(scheduler-connection-lost\); run the command again"):
+            for outcome in run_jobs(time.sleep, [0, 1, 1], executor="dask", scheduler=address):
+                seen.append(outcome)
+                cluster.close()  # the scheduler goes away while the other jobs run or wait
+    assert seen == [Outcome(0, None)]
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -53,10 +53,9 @@ def test_a_pack_is_reproducible_repackable_and_completes_when_run_again(tiny_dat
     again = tmp_path / "again"
     pack_dataset(tiny_dataset, again, shard_size=3)
     assert _files(again) == _files(packed)
-    # a stopped pack left a temporary file, and an earlier pack there had more shards: both go
+    # a killed pack left a temporary file, and an earlier pack there had more shards: both go
     pack_dataset(tiny_dataset, again, shard_size=1)
     (again / "shards" / ".00000.zip.0badf00d.tmp").write_bytes(b"half")
-    (again / "manifest.json").unlink()  # killed before its manifest was written
     assert len(pack_dataset(tiny_dataset, again, shard_size=3)["shards"]) == 2
     assert _files(again) == _files(packed)
     # a packed dataset packs again, into other shards, with the same members
@@ -65,6 +64,83 @@ def test_a_pack_is_reproducible_repackable_and_completes_when_run_again(tiny_dat
     with zipfile.ZipFile(single / "shards" / "00000.zip") as zf:
         assert {m.filename: zf.read(m) for m in zf.infolist()} == \
             {f"{n}.npz": (tiny_dataset / f"{n}.npz").read_bytes() for n in read_manifest(tiny_dataset)["shapes"]}
+
+
+def test_a_repack_stopped_after_its_first_shard_is_refused_until_run_again(tiny_dataset, packed, tmp_path,
+                                                                          monkeypatch):
+    """Packing again into smaller shards rewrites 00000.zip first: the earlier pack's manifest, which would point
+    into it, must be gone by then."""
+    import imdnet.data.shards as shards
+
+    out = tmp_path / "out"
+    pack_dataset(tiny_dataset, out, shard_size=3)  # the earlier pack: 3 + 1 shapes
+    real, written = shards._write_shard, []
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    def stopped(path, members):
+        if written:  # Ctrl-C as the second shard's first member is read
+            members = [(members[0][0], interrupted)]
+        real(path, members)
+        written.append(path.name)
+
+    monkeypatch.setattr(shards, "_write_shard", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        pack_dataset(tiny_dataset, out, shard_size=1)
+    monkeypatch.setattr(shards, "_write_shard", real)
+    assert written == ["00000.zip"] and not (out / "manifest.json").exists()
+    assert sorted(p.name for p in (out / "shards").iterdir()) == ["00000.zip", "00001.zip"]  # no temporary file
+    names = read_manifest(tiny_dataset)["shapes"]
+    for read in (lambda: read_manifest(out), lambda: load_shape(out / f"{names[1]}.npz")):  # names[1]: was in 00000
+        with pytest.raises(ImdnetError, match=r"not a complete packed dataset .*run `imd dataset pack` again"):
+            read()
+    assert pack_dataset(tiny_dataset, out, shard_size=1)["shards"] == [f"shards/{k:05d}.zip" for k in range(4)]
+    for name in names:
+        assert load_shape(out / f"{name}.npz")["meta"] == load_shape(tiny_dataset / f"{name}.npz")["meta"]
+
+
+def _damage(folder, case, names):
+    """Damage the copy ``folder`` of the two-shard pack (3 + 1 shapes) as ``case`` says."""
+    manifest_file = folder / "manifest.json"
+    manifest = json.loads(manifest_file.read_text())
+    if case == "corrupt shard":
+        (folder / "shards" / "00001.zip").write_bytes(b"not a zip archive")
+    elif case == "missing shard":
+        (folder / "shards" / "00001.zip").unlink()
+    elif case == "other shard":  # a shard of another pack where this one's should be
+        (folder / "shards" / "00001.zip").write_bytes((folder / "shards" / "00000.zip").read_bytes())
+    elif case == "invalid json":
+        manifest_file.write_text(manifest_file.read_text()[:-10])
+    elif case in ("no shards", "no index"):
+        del manifest[case.split()[1]]
+        manifest_file.write_text(json.dumps(manifest))
+    elif case == "bad index entry":
+        manifest["index"][names[3]] = [7, f"{names[3]}.npz"]
+        manifest_file.write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize("case, where, message", [
+    ("corrupt shard", "shards/00001.zip", "damaged shard"),
+    ("missing shard", "shards/00001.zip", "shard missing"),
+    ("other shard", "shards/00001.zip", "no member .* does not match"),
+    ("invalid json", "manifest.json", "unreadable manifest"),
+    ("no shards", "manifest.json", "without its list of shards and its index"),
+    ("no index", "manifest.json", "without its list of shards and its index"),
+    ("bad index entry", "manifest.json", r"damaged index .*not \[shard number, member name\]"),
+])
+def test_a_damaged_pack_is_refused_naming_the_file(tiny_dataset, packed, tmp_path, case, where, message):
+    import re
+    import shutil
+
+    names = read_manifest(tiny_dataset)["shapes"]
+    folder = tmp_path / "copy"
+    shutil.copytree(packed, folder)
+    _damage(folder, case, names)
+    with pytest.raises(ImdnetError, match=re.escape(str(folder / where)) + ": .*" + message):
+        load_shape(folder / f"{names[3]}.npz")  # the shape of the second shard
+    with pytest.raises(ImdnetError, match=re.escape(str(folder / where))):
+        pack_dataset(folder, tmp_path / "again", shard_size=4)  # packing it again reads every shape
 
 
 @pytest.mark.parametrize("case, message", [

@@ -270,7 +270,7 @@ def test_ddp_two_cpu_processes(tiny_dataset, tmp_path):
     pack_dataset(tiny_dataset, data, shard_size=3)
     out = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "IMD_DDP_BACKEND": "gloo"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29517",
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
            "-m", "imd_cli", "train", str(data), "-o", str(out), "-r", "2", "--widths", "4,6",
            "--epochs", "1", "--batch-size", "1", "--samples-per-shape", "2", "--noise", "0.2"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
@@ -322,3 +322,20 @@ def test_batches_made_ahead_by_loader_processes_equal_the_in_process_ones(tiny_d
     for a, b in zip(here, ahead, strict=True):
         assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
     assert _loader_workers(torch.device("cpu")) == 0
+
+
+def test_an_error_in_a_loader_process_reaches_the_trainer_as_it_was_raised(tiny_dataset, tmp_path):
+    """A bad shape file met by a loader process: the same exception type and message as in-process, not torch's
+    re-raised copy of the worker's traceback."""
+    from imdnet.data import DenoisingSamples
+    from imdnet.training import _stream
+
+    broken = tmp_path / "broken.npz"
+    broken.write_bytes(b"not a shape file")
+    ds = DenoisingSamples([broken, *sorted(Path(tiny_dataset).glob("*.npz"))], 2, (0.2,), 1)
+    errors = []
+    for workers in (0, 1):
+        with pytest.raises(Exception) as info:
+            list(_stream(ds, [[1], [0]], "cpu", workers))
+        errors.append((type(info.value), str(info.value)))
+    assert errors[0] == errors[1], errors

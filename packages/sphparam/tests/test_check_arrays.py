@@ -121,7 +121,10 @@ def test_check_points_row_count():
 
 def test_check_faces_without_vertices_refuses_only_negative_indices():
     _, F = tetrahedron()
-    assert check_faces(F + 100) is not None
+    far = (F + 100).astype(np.int32)  # indices past any vertex count: accepted when none is given
+    out = check_faces(far)
+    np.testing.assert_array_equal(out, far)
+    assert out.dtype == np.int64
     with pytest.raises(MeshTopologyError, match="faces must have non-negative vertex indices") as info:
         check_faces(F - 1, name="faces")
     assert info.value.test == "index" and info.value.count == int((F == 0).sum())

@@ -56,6 +56,23 @@ def test_normalize_rows_matches_loop():
     assert not np.shares_memory(U, X)
 
 
+def test_bbox_normalization_matches_loop_and_normalises(VF):
+    V, _ = VF
+    V = V * [3.0, 0.5, 1.25] + [10.0, -4.0, 0.3]  # an off-centre box of unequal sides
+    centre, scale = mesh.bbox_normalization(V)
+    lo = [min(v[k] for v in V) for k in range(3)]
+    hi = [max(v[k] for v in V) for k in range(3)]
+    np.testing.assert_array_equal(centre, [(a + b) / 2 for a, b in zip(lo, hi)])
+    assert math.isclose(scale, math.dist(lo, hi), rel_tol=1e-15)
+    Vn = (V - centre) / scale
+    np.testing.assert_allclose(Vn.min(axis=0), -Vn.max(axis=0), atol=1e-15)  # bbox centred at the origin
+    assert math.isclose(np.linalg.norm(Vn.max(axis=0) - Vn.min(axis=0)), 1.0, rel_tol=1e-15)
+    np.testing.assert_allclose(Vn * scale + centre, V, rtol=0, atol=1e-14)
+    c8, s8 = mesh.bbox_normalization(V * 8.0)  # a power-of-two scale is exact: the same normalised mesh
+    np.testing.assert_array_equal((V * 8.0 - c8) / s8, Vn)
+    assert not np.shares_memory(centre, V)
+
+
 def test_signed_volume_of_a_tetrahedron_and_its_mirror():
     V, F = tetrahedron()  # regular, inscribed in the cube [-1, 1]^3: a third of its volume 8
     assert math.isclose(mesh.signed_volume(V, F), 8 / 3, rel_tol=1e-14)

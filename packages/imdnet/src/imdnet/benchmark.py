@@ -111,8 +111,11 @@ def noisy_copy(V: np.ndarray, F: np.ndarray, b: float, seed: int, name: str = ""
 
 
 def _normalised(V: np.ndarray) -> np.ndarray:
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    return (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
+    """``V`` with its bounding box centred at 0 and a bounding-box diagonal of 1."""
+    from sphparam.mesh import bbox_normalization
+
+    centre, scale = bbox_normalization(V)
+    return (V - centre) / scale
 
 
 def bench_mesh(name: str, V, F, levels=(0.1, 0.2, 0.5), methods=("imdnet", "bnf", "gnf", "taubin"), *,

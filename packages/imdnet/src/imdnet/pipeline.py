@@ -417,6 +417,7 @@ def denoise_mesh(V, F=None, model=None, *, r: int | None = None, seed: int = 0, 
     >>> again.transfer, again.noise_estimate is not None
     ('guided', True)
     """
+    from sphparam.mesh import bbox_normalization
     from sphparam.remesh import remesh
 
     V, F, model, _ = _mesh(V, F, model)
@@ -429,7 +430,7 @@ def denoise_mesh(V, F=None, model=None, *, r: int | None = None, seed: int = 0, 
         Vc, Fc, fixes = _validated(V_in, F_in, notes)
         model = _model(model, device, r).to(device).eval()
     with _stage(times, "parametrize"):
-        centre, scale = _bbox(Vc)
+        centre, scale = bbox_normalization(Vc)
         Vn = (Vc - centre) / scale
         S = _spherical_map(Vn, Fc, model, seed, parametrization, report)
     with _stage(times, "remesh", report):
@@ -481,12 +482,6 @@ def _validated(V_in: np.ndarray, F_in: np.ndarray, notes: list) -> tuple[np.ndar
     if fixes.get("flipped"):
         notes.append("the mesh was oriented inwards; it was processed with flipped faces")
     return Vc, Fc, fixes
-
-
-def _bbox(V: np.ndarray) -> tuple[np.ndarray, np.floating]:
-    """The centre and the diagonal of the bounding box of ``V``: the pipeline works on ``(V - centre) / scale``."""
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    return (lo + hi) / 2, np.linalg.norm(hi - lo)
 
 
 def _spherical_map(Vn, Fc, model, seed, parametrization, report) -> np.ndarray:

@@ -166,11 +166,10 @@ def _real(name: str, value, low: float, strict: bool = False) -> float:
 
 def _dataset_files(cfg: TrainConfig) -> list[Path]:
     """The dataset's shape files that the run uses (``cfg.shapes``, or all of them; at least two)."""
+    from imdnet.data.shards import read_manifest
+
     folder = Path(cfg.data)
-    manifest = folder / "manifest.json"
-    if not manifest.is_file():
-        raise ImdnetError(f"{folder}: not a dataset folder (manifest.json missing; run `imd dataset build`)")
-    names = json.loads(manifest.read_text())["shapes"]
+    names = read_manifest(folder)["shapes"]
     if cfg.shapes:
         unknown = sorted(set(cfg.shapes) - set(names))
         if unknown:
@@ -221,7 +220,35 @@ def _loader_workers(device: torch.device) -> int:
     if device.type != "cuda":
         return 0
     ranks_here = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
-    return max(1, min(8, (os.cpu_count() or 2) // max(1, ranks_here) - 1))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 2)
+    return max(1, min(8, cores // max(1, ranks_here) - 1))
+
+
+class _Sample:
+    """``ds[i]`` in a loader process, an exception returned rather than raised: torch re-raises a worker's error
+    as a new exception of its type built from the formatted traceback, which loses the error's own fields (and
+    fails for errors whose constructor takes other arguments)."""
+
+    def __init__(self, ds: DenoisingSamples):
+        self.ds = ds
+
+    def __len__(self) -> int:
+        return len(self.ds)
+
+    def __getitem__(self, i: int):
+        try:
+            return self.ds[i]
+        except Exception as e:  # noqa: BLE001 - handed to the main process as it is, raised there by _stack
+            return e
+
+
+def _stack_or_error(items):
+    """:func:`_stack` of a loader's samples, or the first error a sample returned (raised by :func:`_stream` in the
+    main process: the collate function runs in the loader process)."""
+    for item in items:
+        if isinstance(item, BaseException):
+            return item
+    return _stack(items)
 
 
 def _stream(ds: DenoisingSamples, index_batches, device, workers: int = 0):
@@ -236,11 +263,18 @@ def _stream(ds: DenoisingSamples, index_batches, device, workers: int = 0):
             noisy, clean, level = _stack([ds[int(i)] for i in idx])
             yield noisy.to(device), clean.to(device), level
         return
-    loader = torch.utils.data.DataLoader(ds, batch_sampler=[[int(i) for i in idx] for idx in index_batches],
-                                         num_workers=workers, collate_fn=_stack, pin_memory=device.type == "cuda",
-                                         prefetch_factor=4)
-    for noisy, clean, level in loader:
-        yield noisy.to(device, non_blocking=True), clean.to(device, non_blocking=True), level
+    loader = torch.utils.data.DataLoader(_Sample(ds), batch_sampler=[[int(i) for i in idx] for idx in index_batches],
+                                         num_workers=workers, collate_fn=_stack_or_error,
+                                         pin_memory=device.type == "cuda", prefetch_factor=4)
+    batches = iter(loader)
+    try:
+        for batch in batches:
+            if isinstance(batch, BaseException):
+                raise batch
+            noisy, clean, level = batch
+            yield noisy.to(device, non_blocking=True), clean.to(device, non_blocking=True), level
+    finally:
+        del batches  # the loader's processes end here, also when the consumer stops early (closes the generator)
 
 
 @torch.no_grad()
@@ -387,6 +421,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
             if progress and rank == 0:
                 progress({"epoch": epoch, "step": step + 1, "steps": len(batches), "loss": losses[-1],
                           "samples_per_s": len(idx) / (time.perf_counter() - ts)})
+        stream.close()  # ends a loader's processes before the evaluation starts its own
         val = evaluate(model, val_ds, faces, cfg.alpha, cfg.batch_size, device, cfg.normal_weight) \
             if val_ds is not None else None
         state["epoch"] = epoch

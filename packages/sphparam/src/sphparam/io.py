@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import secrets
+from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
 from .errors import MeshIOError
 
-__all__ = ["MeshIOError", "load_mesh", "save_mesh", "ply_bytes", "atomic_write_bytes", "remove_temporary_files",
-           "MESH_SUFFIXES", "MAX_FACES", "MAX_COORDINATE", "MIN_EXTENT"]
+__all__ = ["MeshIOError", "load_mesh", "save_mesh", "ply_bytes", "atomic_write_bytes", "atomic_writer",
+           "remove_temporary_files", "MESH_SUFFIXES", "MAX_FACES", "MAX_COORDINATE", "MIN_EXTENT"]
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 #: Largest input accepted (faces). Parametrizing more is possible but memory- and time-hungry on a laptop;
@@ -285,12 +288,10 @@ def _check_ply_size(p: Path) -> None:
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename.
+    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename
+    (:func:`atomic_writer` with one write).
 
-    A crash leaves either the old file or the new one, never a half-written file. The temporary file
-    (``.NAME.XXXXXXXX.tmp`` next to ``path``) is removed on any exception, KeyboardInterrupt included; a process
-    that a signal handler ends at once removes its own with :func:`remove_temporary_files` (only SIGKILL or a
-    power loss can leave one behind).
+    A crash leaves either the old file or the new one, never a half-written file.
 
     Raises
     ------
@@ -303,9 +304,43 @@ def atomic_write_bytes(path, data: bytes) -> None:
     Examples
     --------
     >>> import tempfile
-    >>> folder = Path(tempfile.mkdtemp())
-    >>> atomic_write_bytes(folder / "a.txt", b"hello")
-    >>> [q.name for q in folder.iterdir()], (folder / "a.txt").read_bytes()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     atomic_write_bytes(Path(tmp) / "a.txt", b"hello")
+    ...     [q.name for q in Path(tmp).iterdir()], (Path(tmp) / "a.txt").read_bytes()
+    (['a.txt'], b'hello')
+    """
+    with atomic_writer(path) as f:
+        f.write(data)
+
+
+@contextlib.contextmanager
+def atomic_writer(path) -> Iterator[BinaryIO]:
+    """A binary file to write ``path`` with, streamed: what the block wrote replaces ``path`` when it ends.
+
+    The bytes go to a temporary file in the same folder (``.NAME.XXXXXXXX.tmp``), which is flushed to disk and
+    renamed onto ``path`` atomically once the block ends without an exception: a crash leaves either the old file
+    or the new one, never a half-written file. The temporary file is removed on any exception, KeyboardInterrupt
+    included; a process that a signal handler ends at once removes its own with :func:`remove_temporary_files`
+    (only SIGKILL or a power loss can leave one behind).
+
+    Raises
+    ------
+    MeshIOError
+        ``path`` is a folder, or its folder does not exist.
+    OSError
+        The file cannot be written (permission, read-only or full file system): the message names ``path``,
+        not the temporary file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     with atomic_writer(Path(tmp) / "a.txt") as f:
+    ...         _ = f.write(b"hel")
+    ...         _ = f.write(b"lo")
+    ...         [q.name for q in Path(tmp).iterdir()][0].endswith(".tmp")  # nothing at a.txt yet
+    ...     [q.name for q in Path(tmp).iterdir()], (Path(tmp) / "a.txt").read_bytes()
+    True
     (['a.txt'], b'hello')
     """
     p = Path(path)
@@ -326,7 +361,7 @@ def atomic_write_bytes(path, data: bytes) -> None:
                 _IN_PROGRESS.discard(entry)
                 entry = None
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(entry[1], p)
@@ -341,7 +376,8 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
 
 def remove_temporary_files() -> int:
-    """Delete the temporary files of this process's :func:`atomic_write_bytes` calls still in progress.
+    """Delete the temporary files of this process's :func:`atomic_writer` (and :func:`atomic_write_bytes`) calls
+    still in progress.
 
     For a signal handler that ends the process at once (``os._exit``): an exception already removes them.
 

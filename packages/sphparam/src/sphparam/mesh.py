@@ -26,6 +26,7 @@ __all__ = [
     "per_face_normals",
     "doublearea",
     "face_centroids",
+    "bbox_normalization",
     "normalize_rows",
     "per_vertex_normals",
     "internal_angles",
@@ -356,6 +357,38 @@ def face_centroids(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     array([[0.3333, 0.3333, 0.3333]])
     """
     return (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
+
+
+def bbox_normalization(V: np.ndarray) -> tuple[np.ndarray, float]:
+    """The centre and the diagonal of the axis-aligned bounding box of ``V``: ``(V - centre) / scale`` has its
+    bounding box centred at the origin and a bounding-box diagonal of 1 (how every stored and generated shape,
+    and the denoising pipeline's input, is normalised; ``V_n * scale + centre`` undoes it).
+
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions (n > 0).
+
+    Returns
+    -------
+    centre : (3,) float64 array
+        ``(min + max) / 2`` per axis.
+    scale : float
+        The length of the diagonal, ``|max - min|`` (0 when every vertex is the same point: the caller's case).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[1.0, 2.0, 3.0], [4.0, 6.0, 3.0]])
+    >>> centre, scale = bbox_normalization(V)
+    >>> centre, float(scale)
+    (array([2.5, 4. , 3. ]), 5.0)
+    >>> (V - centre) / scale
+    array([[-0.3, -0.4,  0. ],
+           [ 0.3,  0.4,  0. ]])
+    """
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    return (lo + hi) / 2, np.linalg.norm(hi - lo)
 
 
 def normalize_rows(X: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:

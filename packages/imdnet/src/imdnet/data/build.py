@@ -71,9 +71,11 @@ def _shape_name(path: Path, taken: set) -> str:
 def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
     """Validate, normalise (bbox centre at 0, bbox diagonal 1), parametrize and remesh one shape.
 
-    Writes ``out_file`` (npz, atomic) with ``V`` (n, 3), ``F`` (m, 3), ``S`` (n, 3) the isometric spherical
-    map, ``clean`` (N_v, 3) the remeshing at ``r`` and the sparse remesh operator ``W_data/W_indices/W_indptr``
-    (CSR, shape ``(N_v, n)``), plus ``meta`` (JSON bytes). Deterministic: the same input gives identical bytes.
+    Writes ``out_file`` (npz, atomic) with ``V`` (n, 3), ``F`` (m, 3), ``S`` (n, 3) the spherical map made with
+    :data:`PARAMETRIZATION` (``"dirichlet"``, recorded in ``meta["parametrization"]``), ``clean``
+    (N_v, 3) the remeshing at ``r`` and the sparse remesh operator ``W_data/W_indices/W_indptr`` (CSR, shape
+    ``(N_v, n)``), plus ``meta`` (JSON bytes). The normalisation is :func:`sphparam.mesh.bbox_normalization`.
+    Deterministic: the same input gives identical bytes.
 
     Raises
     ------
@@ -82,14 +84,15 @@ def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
     """
     import sphparam
     from sphparam.io import load_mesh
+    from sphparam.mesh import bbox_normalization
     from sphparam.remesh import remesh
 
     path = Path(path)
     try:
         V, F = load_mesh(path)
         V, F, fixes = sphparam.validate_mesh(V, F, orient=True)
-        lo, hi = V.min(axis=0), V.max(axis=0)
-        V = (V - (lo + hi) / 2) / np.linalg.norm(hi - lo)
+        centre, scale = bbox_normalization(V)
+        V = (V - centre) / scale
         S = sphparam.parametrize(V, F, method=PARAMETRIZATION, seed=seed)
     except sphparam.SphparamError as e:  # MeshIOError, MeshTopologyError, ParametrizationError: the input's
         # fault, recorded as a failed shape; anything else (InternalError, a bug, an OSError) stops the build

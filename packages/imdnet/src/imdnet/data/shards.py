@@ -16,14 +16,13 @@ from __future__ import annotations
 import io
 import json
 import os
-import secrets
 import shutil
 import zipfile
 from collections import OrderedDict
 from pathlib import Path
 
 from imdnet.errors import ImdnetError
-from imdnet.io import atomic_write_bytes
+from sphparam.io import atomic_write_bytes, atomic_writer
 
 __all__ = ["STORAGE", "pack_dataset", "read_manifest", "shape_file"]
 
@@ -41,17 +40,27 @@ def read_manifest(folder) -> dict:
     Raises
     ------
     ImdnetError
-        If ``folder`` has no readable ``manifest.json`` listing its shapes.
+        If ``folder`` has no readable ``manifest.json`` listing its shapes (a packed one: and its shards and index),
+        or holds the shards of a pack that was stopped before its manifest was written.
     """
     path = Path(folder) / "manifest.json"
     try:
         manifest = json.loads(path.read_text())
     except FileNotFoundError:
+        if (Path(folder) / _SHARDS).is_dir():
+            raise ImdnetError(_incomplete(folder)) from None
         raise ImdnetError(f"{folder}: not a dataset folder (manifest.json missing; run `imd dataset build`)") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ImdnetError(f"{path}: unreadable manifest ({' '.join(str(e).split())})") from None
+        raise ImdnetError(f"{path}: unreadable manifest ({_one_line(e)})") from None
     if not isinstance(manifest, dict) or not isinstance(manifest.get("shapes"), list):
         raise ImdnetError(f"{path}: not a dataset manifest (no list of shapes)")
+    if manifest.get("storage", STORAGE) != STORAGE:
+        raise ImdnetError(f"{path}: storage {manifest['storage']!r} is not one this version reads ({STORAGE!r})")
+    shards = manifest.get("shards")
+    if "storage" in manifest and not (isinstance(shards, list) and all(isinstance(x, str) for x in shards)
+                                      and isinstance(manifest.get("index"), dict)):
+        raise ImdnetError(f"{path}: a packed dataset's manifest without its list of shards and its index: "
+                          "pack the dataset again")
     return manifest
 
 
@@ -67,13 +76,15 @@ def pack_dataset(src, dst, shard_size: int = 500, progress=None) -> dict:
     shard_size : int
         Shapes per shard.
     progress : callable, optional
-        ``progress(done, total)`` after each shard written.
+        ``progress(done, total, shard)`` after each shard written (``shard``: its path).
 
     Returns
     -------
     manifest : dict
-        What ``dst/manifest.json`` holds (written last, atomically: a pack that was stopped leaves no manifest,
-        and running it again completes it). The same source packs to the same bytes.
+        What ``dst/manifest.json`` holds. An earlier pack's manifest is removed before the first shard is written
+        and the new one is written last, atomically: a pack that was stopped leaves no manifest (the readers say
+        the folder is an incomplete pack), and running it again completes it. The same source packs to the same
+        bytes.
 
     Raises
     ------
@@ -85,15 +96,16 @@ def pack_dataset(src, dst, shard_size: int = 500, progress=None) -> dict:
     --------
     >>> import tempfile, numpy as np
     >>> from imdnet.io import save_npz, load_npz
-    >>> root = Path(tempfile.mkdtemp())
-    >>> (root / "data").mkdir()
-    >>> for name in ("a", "b", "c"):
-    ...     save_npz(root / "data" / f"{name}.npz", x=np.arange(3.0))
-    >>> _ = (root / "data" / "manifest.json").write_text('{"shapes": ["a", "b", "c"]}')
-    >>> pack_dataset(root / "data", root / "packed", shard_size=2)["shards"]
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     root = Path(tmp)
+    ...     (root / "data").mkdir()
+    ...     for name in ("a", "b", "c"):
+    ...         save_npz(root / "data" / f"{name}.npz", x=np.arange(3.0))
+    ...     _ = (root / "data" / "manifest.json").write_text('{"shapes": ["a", "b", "c"]}')
+    ...     print(pack_dataset(root / "data", root / "packed", shard_size=2)["shards"])
+    ...     print(load_npz(shape_file(root / "packed" / "c.npz"))["x"])
     ['shards/00000.zip', 'shards/00001.zip']
-    >>> load_npz(shape_file(root / "packed" / "c.npz"))["x"]
-    array([0., 1., 2.])
+    [0. 1. 2.]
     """
     if isinstance(shard_size, bool) or not isinstance(shard_size, int) or shard_size < 1:
         raise ImdnetError(f"shard_size must be an integer >= 1, got {shard_size!r}")
@@ -112,10 +124,12 @@ def pack_dataset(src, dst, shard_size: int = 500, progress=None) -> dict:
         if other:
             raise ImdnetError(f"{dst} holds other files than a packed dataset ({', '.join(other[:3])}): choose a new "
                               "or empty folder")
+    reader = _packed(src)
     (dst / _SHARDS).mkdir(parents=True, exist_ok=True)
+    # an earlier pack's manifest goes first: stopped after a shard, it would point into the new shards
+    (dst / "manifest.json").unlink(missing_ok=True)
     for stale in [*dst.glob(".*.tmp"), *(dst / _SHARDS).glob(".*.tmp")]:  # of a pack that was killed
         stale.unlink(missing_ok=True)
-    reader = _packed(src)
     chunks = [names[k : k + shard_size] for k in range(0, len(names), shard_size)]
     shards, index = [], {}
     for k, chunk in enumerate(chunks):
@@ -124,7 +138,7 @@ def pack_dataset(src, dst, shard_size: int = 500, progress=None) -> dict:
         shards.append(rel)
         index.update({name: [k, f"{name}.npz"] for name in chunk})
         if progress:
-            progress(k + 1, len(chunks))
+            progress(k + 1, len(chunks), dst / rel)
     packed = {key: manifest[key] for key in ("format", "r", "seed", "failed") if key in manifest}
     packed.update(storage=STORAGE, shapes=names, shards=shards, index=index)
     text = json.dumps(packed, sort_keys=True, separators=(",", ":"))  # one line: the index of a million shapes
@@ -141,6 +155,13 @@ def shape_file(path):
     ``numpy.load(...)["meta"]`` reads only the metadata).
 
     A path that is neither comes back unchanged, for ``numpy.load`` to report the missing file.
+
+    Raises
+    ------
+    ImdnetError
+        The folder is a damaged pack (its manifest unreadable or without its index, a shard missing or not a zip
+        archive, a member not where the index says) or one that was stopped before its manifest was written: the
+        message names the file.
     """
     p = Path(path)
     if p.is_file():
@@ -162,21 +183,37 @@ class _Packed:
 
     def member(self, name: str) -> io.BufferedReader:
         if name not in self._spans:
-            k, member = self.index[name]
-            info = _archive(self.shards[k], self.stamp).getinfo(member)
+            shard, info = self._locate(name)
             if info.compress_type != zipfile.ZIP_STORED:
-                raise ImdnetError(f"{self.shards[k]}: member {member} is compressed (not made by pack_dataset)")
-            fd = _descriptor(self.shards[k], self.stamp)
+                raise ImdnetError(f"{shard}: member {info.filename} is compressed (not made by pack_dataset)")
+            fd = _descriptor(shard, self.stamp)
             header = os.pread(fd, 30, info.header_offset)  # the local header: its name and extra field lengths
+            if len(header) < 30 or header[:4] != b"PK\x03\x04":
+                raise ImdnetError(f"{shard}: damaged shard (member {info.filename}: no local header where its "
+                                  "directory says): pack the dataset again")
             start = info.header_offset + 30 + int.from_bytes(header[26:28], "little") + \
                 int.from_bytes(header[28:30], "little")
-            self._spans[name] = self.shards[k], start, info.file_size
+            self._spans[name] = shard, start, info.file_size
         shard, start, size = self._spans[name]
         return io.BufferedReader(_Span(_descriptor(shard, self.stamp), start, size))
 
     def open(self, name: str):
-        k, member = self.index[name]
-        return _archive(self.shards[k], self.stamp).open(member)
+        shard, info = self._locate(name)
+        return _archive(shard, self.stamp).open(info)
+
+    def _locate(self, name: str) -> tuple[Path, zipfile.ZipInfo]:
+        """The shard of shape ``name`` and its member's entry, as the index says."""
+        entry = self.index[name]
+        if not (isinstance(entry, list) and len(entry) == 2 and type(entry[0]) is int
+                and 0 <= entry[0] < len(self.shards) and isinstance(entry[1], str)):
+            raise ImdnetError(f"{self.folder / 'manifest.json'}: damaged index (shape {name}: {entry!r} is not "
+                              "[shard number, member name]): pack the dataset again")
+        shard = self.shards[entry[0]]
+        try:
+            return shard, _archive(shard, self.stamp).getinfo(entry[1])
+        except KeyError:
+            raise ImdnetError(f"{shard}: no member {entry[1]} (the shard does not match "
+                              f"{self.folder / 'manifest.json'}): pack the dataset again") from None
 
 
 class _Span(io.RawIOBase):
@@ -225,28 +262,50 @@ def _packed(folder: Path) -> _Packed | None:
     folder = Path(folder)
     try:
         st = (folder / "manifest.json").stat()
+    except FileNotFoundError:
+        if (folder / _SHARDS).is_dir():
+            raise ImdnetError(_incomplete(folder)) from None
+        return None
     except OSError:
         return None
     key, stamp = (os.getpid(), str(folder.resolve())), (st.st_mtime_ns, st.st_size)
     cached = _READERS.get(key)
     if cached is None or cached[0] != stamp:
-        try:
-            manifest = read_manifest(folder)
-        except ImdnetError:
-            manifest = {}
+        manifest = read_manifest(folder)  # a damaged one is refused, naming it
         reader = _Packed(folder, manifest, stamp) if manifest.get("storage") == STORAGE else None
         _READERS[key] = cached = (stamp, reader)
     return cached[1]
 
 
+def _incomplete(folder) -> str:
+    return (f"{folder}: not a complete packed dataset (shards without manifest.json: a pack was stopped); run "
+            "`imd dataset pack` again")
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
 def _archive(path: Path, stamp: tuple) -> zipfile.ZipFile:
     """The open archive ``path`` of the pack whose manifest has ``stamp`` (a new pack: opened anew)."""
-    return _cached(_ARCHIVES, (os.getpid(), str(path), stamp), lambda: zipfile.ZipFile(path), lambda zf: zf.close())
+    return _cached(_ARCHIVES, (os.getpid(), str(path), stamp), lambda: _shard(zipfile.ZipFile, path),
+                   lambda zf: zf.close())
 
 
 def _descriptor(path: Path, stamp: tuple) -> int:
-    return _cached(_DESCRIPTORS, (os.getpid(), str(path), stamp), lambda: os.open(path, os.O_RDONLY | os.O_CLOEXEC),
-                   os.close)
+    return _cached(_DESCRIPTORS, (os.getpid(), str(path), stamp),
+                   lambda: _shard(os.open, path, os.O_RDONLY | os.O_CLOEXEC), os.close)
+
+
+def _shard(opener, path: Path, *args):
+    """``opener(path, *args)``; a missing or damaged shard is an :class:`ImdnetError` naming it."""
+    try:
+        return opener(path, *args)
+    except FileNotFoundError:
+        raise ImdnetError(f"{path}: shard missing (listed in {path.parent.parent / 'manifest.json'}): pack the "
+                          "dataset again") from None
+    except (zipfile.BadZipFile, OSError) as e:
+        raise ImdnetError(f"{path}: damaged shard ({_one_line(e)}): pack the dataset again") from None
 
 
 def _cached(cache: OrderedDict, key: tuple, make, close):
@@ -270,20 +329,10 @@ def _opener(src: Path, reader: _Packed | None, name: str):
 
 
 def _write_shard(path: Path, members: list) -> None:
-    """Write an uncompressed zip of ``(member name, opener)`` through a temporary file and an atomic rename."""
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_STORED) as zf:
-                for member, opener in members:
-                    info = zipfile.ZipInfo(member, date_time=_DATE)
-                    info.external_attr = 0o644 << 16
-                    with opener() as source, zf.open(info, "w") as target:
-                        shutil.copyfileobj(source, target, 1 << 20)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """Write an uncompressed zip of ``(member name, opener)`` atomically (:func:`sphparam.io.atomic_writer`)."""
+    with atomic_writer(path) as f, zipfile.ZipFile(f, "w", compression=zipfile.ZIP_STORED) as zf:
+        for member, opener in members:
+            info = zipfile.ZipInfo(member, date_time=_DATE)
+            info.external_attr = 0o644 << 16
+            with opener() as source, zf.open(info, "w") as target:
+                shutil.copyfileobj(source, target, 1 << 20)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from imdnet.errors import ImdnetError
-from sphparam.mesh import doublearea
+from sphparam.mesh import bbox_normalization, doublearea
 
 from .isotropic import isotropic_remesh
 
@@ -96,9 +96,9 @@ def _to_arrays(part) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _normalize(V: np.ndarray) -> np.ndarray:
-    """Centre the bounding box at the origin and scale its diagonal to 1."""
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    return np.ascontiguousarray((V - (lo + hi) / 2) / float(np.linalg.norm(hi - lo)))
+    """Centre the bounding box at the origin and scale its diagonal to 1 (:func:`sphparam.mesh.bbox_normalization`)."""
+    centre, scale = bbox_normalization(V)
+    return np.ascontiguousarray((V - centre) / scale)
 
 
 def _edge_for(area: float, n_vertices: int) -> float:
