@@ -76,10 +76,12 @@ def _strings(obj):
             yield from _strings(v)
 
 
-def test_shipped_weights_metadata_has_no_absolute_path():
+@pytest.mark.parametrize("weights", [WEIGHTS, *sorted((ROOT / "experiments" / "weights").glob("*.safetensors"))],
+                         ids=lambda p: p.name)
+def test_tracked_weights_metadata_has_no_absolute_path(weights):
     from safetensors import safe_open
 
-    with safe_open(str(WEIGHTS), "np") as f:
+    with safe_open(str(weights), "np") as f:
         meta = f.metadata()
     values = []
     for v in meta.values():
