@@ -148,3 +148,24 @@ def test_noisy_parametrization_source(tiny_dataset):
     assert np.linalg.norm(noisy - clean, axis=1).mean() < 0.05
     with pytest.raises(ValueError, match="param_source"):
         DenoisingSamples(files, r=2, param_source="both")
+
+
+@pytest.mark.parametrize("content", [None, b"", b"not a shape file", b"PK\x03\x04 truncated zip"])
+def test_an_unreadable_shape_file_is_one_line_naming_it(tmp_path, content):
+    from imdnet.errors import ImdnetError
+
+    path = tmp_path / "broken.npz"
+    if content is not None:
+        path.write_bytes(content)
+    want = "no such shape file" if content is None else "not a readable shape file .*rebuild it"
+    with pytest.raises(ImdnetError, match=rf"broken\.npz: {want}") as info:
+        load_shape(path)
+    assert "\n" not in str(info.value)
+
+
+def test_a_shape_file_without_its_metadata_is_refused(tmp_path):
+    from imdnet.errors import ImdnetError
+
+    np.savez(tmp_path / "nometa.npz", V=np.zeros((3, 3)))
+    with pytest.raises(ImdnetError, match="nometa.npz: not a readable shape file"):
+        load_shape(tmp_path / "nometa.npz")

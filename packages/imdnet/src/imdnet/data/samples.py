@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from pathlib import Path
 from typing import Literal, get_args
 
@@ -11,7 +12,6 @@ import numpy as np
 import torch
 
 from imdnet.errors import ImdnetError
-from imdnet.io import load_npz
 
 __all__ = ["DenoisingSamples", "random_rotation", "split_shapes", "load_shape", "PARAM_SOURCES", "ParamSource"]
 
@@ -61,27 +61,35 @@ def split_shapes(names, val_fraction: float = 0.2, seed: int = 0) -> tuple[list[
 
 def load_shape(path) -> dict:
     """Load the stored shape ``FOLDER/NAME.npz`` (see :func:`imdnet.data.build_shape`) of a dataset folder or of a
-    packed one (:func:`imdnet.data.pack_dataset`: read from its shard)."""
-    from .shards import shape_file
+    packed one (:func:`imdnet.data.pack_dataset`: read from its shard).
 
-    source = shape_file(path)
-    try:
-        z = load_npz(source)
-    finally:
-        if hasattr(source, "close"):
-            source.close()
-    z["meta"] = json.loads(z["meta"].tobytes())
-    return z
+    Raises
+    ------
+    ImdnetError
+        If the file is missing, damaged or not a shape file (the message says to rebuild it).
+    """
+    return _read_shape(path, lambda z: {**{k: z[k] for k in z.files}, "meta": json.loads(z["meta"].tobytes())})
 
 
 def _load_meta(path) -> dict:
     """The metadata of a stored shape (only that member is read)."""
+    return _read_shape(path, lambda z: json.loads(z["meta"].tobytes()))
+
+
+def _read_shape(path, read):
+    """``read(npz)`` of a stored shape, its failures as one :class:`ImdnetError` naming the file."""
     from .shards import shape_file
 
     source = shape_file(path)
     try:
         with np.load(source, allow_pickle=False) as z:
-            return json.loads(z["meta"].tobytes())
+            return read(z)
+    except FileNotFoundError:
+        raise ImdnetError(f"{path}: no such shape file; rebuild the dataset with `imd dataset build` (a rerun "
+                          "builds the missing ones)") from None
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:  # JSONDecodeError is a ValueError
+        raise ImdnetError(f"{path}: not a readable shape file ({' '.join(str(e).split())[:200]}); rebuild it with "
+                          "`imd dataset build` (a rerun rebuilds the missing ones)") from None
     finally:
         if hasattr(source, "close"):
             source.close()
