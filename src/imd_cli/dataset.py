@@ -172,7 +172,8 @@ def cad_command(
     train/validation split with each part's provenance to OUT/split.json.
 
     Resumable: outputs already in OUT are kept, every file is written atomically. Failures are recorded with
-    their reason and skipped (exit 2 once the others are remeshed).
+    their reason and skipped (exit 2 once the others are remeshed); a part whose worker died (killed, out of
+    memory) is one of them, remeshed by running the command again.
     """
     from rich.console import Console
 

@@ -157,7 +157,7 @@ def test_an_unreadable_shape_file_is_one_line_naming_it(tmp_path, content):
     path = tmp_path / "broken.npz"
     if content is not None:
         path.write_bytes(content)
-    want = "no such shape file" if content is None else "not a readable shape file .*rebuild it"
+    want = "no such file" if content is None else "not a readable shape file .*rebuild it"
     with pytest.raises(ImdnetError, match=rf"broken\.npz: {want}") as info:
         load_shape(path)
     assert "\n" not in str(info.value)

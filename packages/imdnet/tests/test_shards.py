@@ -45,7 +45,7 @@ def test_the_shards_hold_the_shape_files_byte_for_byte(tiny_dataset, packed):
         for key in a:
             if key != "meta":
                 np.testing.assert_array_equal(a[key], b[key])
-    with pytest.raises(ImdnetError, match="no_such_shape.npz: no such shape file"):
+    with pytest.raises(ImdnetError, match="no_such_shape.npz: no such file"):
         load_shape(packed / "no_such_shape.npz")
 
 

@@ -85,8 +85,8 @@ def _read_shape(path, read):
         with np.load(source, allow_pickle=False) as z:
             return read(z)
     except FileNotFoundError:
-        raise ImdnetError(f"{path}: no such shape file; rebuild the dataset with `imd dataset build` (a rerun "
-                          "builds the missing ones)") from None
+        raise ImdnetError(f"{path}: no such file (a shape of the dataset); rebuild it with `imd dataset build` "
+                          "(a rerun builds the missing ones)") from None
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:  # JSONDecodeError is a ValueError
         raise ImdnetError(f"{path}: not a readable shape file ({' '.join(str(e).split())[:200]}); rebuild it with "
                           "`imd dataset build` (a rerun rebuilds the missing ones)") from None

@@ -11,7 +11,6 @@ the split and each part's provenance in ``split.json``.
 from __future__ import annotations
 
 import json
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +201,21 @@ def _existing(path: Path):
     return len(W), float(triangle_angles(W, G).min())
 
 
+def _target(src: Path, out: Path, n: int) -> Path:
+    return out / f"{src.stem}_{n}.ply"
+
+
+def _row(src: Path) -> dict:
+    return {"name": src.name, "files": [], "vertices_out": [], "min_angle": [], "status": "skipped", "reason": None}
+
+
+def _add_output(row: dict, target: Path, done) -> None:
+    """Append one density's output (``done``: its vertex count and minimum angle, or None) to ``row``."""
+    row["files"].append(target.name if done else None)
+    row["vertices_out"].append(done[0] if done else None)
+    row["min_angle"].append(round(done[1], 3) if done else None)
+
+
 def _prepare_part(job) -> dict:
     """Remesh one part at every density not yet in ``out``; the part's row of ``split.json`` (no provenance)."""
     from sphparam.errors import SphparamError
@@ -209,10 +223,10 @@ def _prepare_part(job) -> dict:
 
     src, out, densities = job
     src, out = Path(src), Path(out)
-    row = {"name": src.name, "files": [], "vertices_out": [], "min_angle": [], "status": "skipped", "reason": None}
+    row = _row(src)
     mesh, failed = None, []
     for n in densities:
-        target = out / f"{src.stem}_{n}.ply"
+        target = _target(src, out, n)
         done = _existing(target)
         if done is None:
             try:
@@ -224,13 +238,23 @@ def _prepare_part(job) -> dict:
                 row["status"] = "remeshed"
             except (ImdnetError, SphparamError) as e:  # a failed part is recorded, the run goes on (a bug ends it)
                 failed.append((n, _one_line(e, src.parent)))
-        row["files"].append(target.name if done else None)
-        row["vertices_out"].append(done[0] if done else None)
-        row["min_angle"].append(round(done[1], 3) if done else None)
+        _add_output(row, target, done)
     if failed:
         same = len(failed) == len(densities) and len({m for _, m in failed}) == 1
         row["status"] = "failed"
         row["reason"] = failed[0][1] if same else "; ".join(f"at {n} vertices: {m}" for n, m in failed)
+    return row
+
+
+def _lost_part(job, reason: str) -> dict:
+    """The row of a part whose worker process died: failed with ``reason``, listing the outputs it left complete."""
+    src, out, densities = job
+    src, out = Path(src), Path(out)
+    row = _row(src)
+    for n in densities:
+        target = _target(src, out, n)
+        _add_output(row, target, _existing(target))
+    row["status"], row["reason"] = "failed", reason
     return row
 
 
@@ -242,9 +266,11 @@ def prepare_cad(src_dir, out_dir, n_vertices=(15000,), workers: int = 1, progres
     ``"name"`` and, copied into the split, ``"source_repo"``, ``"source_commit"``, ``"path"``, ``"license"``) or,
     without a manifest, every ``.ply``, ``.obj``, ``.stl`` and ``.off`` file in ``src_dir``. Part ``a.stl`` at
     ``n`` vertices becomes ``out_dir/a_{n}.ply`` (:func:`remesh_part`, binary PLY written to a temporary file and
-    renamed). Resumable: outputs already there are kept, so a killed run is continued by running it again. A part
-    that fails (unreadable, not closed, not genus 0 after remeshing, ...) is recorded with its reason and the run
-    goes on.
+    renamed). Resumable: outputs already there are kept, so a killed run is continued by running it again (the
+    temporary files that a killed process left for this run's outputs are removed first: one run per folder at a
+    time). A part that fails (unreadable, not closed, not genus 0 after remeshing, ...) is recorded with its reason
+    and the run goes on; so is a part whose worker process died (killed, out of memory), with the reason
+    :data:`imdnet.batch.WORKER_LOST`: running it again remeshes it.
 
     ``out_dir/split.json`` (atomic) holds ``seed``, ``n_val``, ``train`` and ``val`` (:func:`cad_split` of all the
     source file names: a failed part keeps its place in the split, without a file), ``vertices`` (the densities)
@@ -261,9 +287,11 @@ def prepare_cad(src_dir, out_dir, n_vertices=(15000,), workers: int = 1, progres
     n_vertices : int or sequence of int
         Approximate vertex counts, each in :data:`CAD_VERTEX_RANGE`, distinct.
     workers : int
-        Parallel processes (one part per task).
+        Parallel processes of this machine, each remeshing one part at a time (:func:`imdnet.batch.run_jobs`); 1:
+        in this process.
     progress : callable, optional
-        ``progress(done, total, row)`` after each part, with the part's row of ``parts``.
+        ``progress(done, total, row)`` after each part, in the order they finish, with the part's row of
+        ``parts``.
     seed, n_val : int
         Split parameters of :func:`cad_split` (defaults :data:`CAD_SPLIT_SEED`, :data:`CAD_N_VAL`).
 
@@ -289,6 +317,7 @@ def prepare_cad(src_dir, out_dir, n_vertices=(15000,), workers: int = 1, progres
     >>> [p["status"] for p in prepare_cad(src, out, n_vertices=1000, n_val=0)]  # second run: kept
     ['skipped']
     """
+    from imdnet.batch import run_jobs
     from sphparam.io import atomic_write_bytes
 
     if isinstance(n_vertices, (str, bytes)):
@@ -306,20 +335,15 @@ def prepare_cad(src_dir, out_dir, n_vertices=(15000,), workers: int = 1, progres
     train, val = cad_split([x["name"] for x in items], seed=seed, n_val=n_val)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(str(src / x["name"]), str(out), densities) for x in items]
+    targets = {_target(src / x["name"], out, n).name for x in items for n in densities}
+    for p in out.iterdir():  # .NAME.XXXXXXXX.tmp, left by a process killed inside an atomic write (out of memory)
+        if p.name.startswith(".") and p.name.endswith(".tmp") and p.name[1:-4].rpartition(".")[0] in targets:
+            p.unlink(missing_ok=True)
     rows = []
-
-    def record(row):
-        rows.append(row)
+    for outcome in run_jobs(_prepare_part, jobs, workers=int(workers)):
+        rows.append(outcome.result if outcome.lost is None else _lost_part(jobs[outcome.index], outcome.lost))
         if progress:
-            progress(len(rows), len(jobs), row)
-
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=int(workers)) as pool:
-            for row in pool.map(_prepare_part, jobs):
-                record(row)
-    else:
-        for job in jobs:
-            record(_prepare_part(job))
+            progress(len(rows), len(jobs), rows[-1])
     by_name = {row["name"]: row for row in rows}
     parts = []
     for item in items:
