@@ -1,0 +1,41 @@
+"""experiments/training_data.py: only training parts are linked, the validation list names the remeshed files."""
+
+import json
+
+from experiments.training_data import VAL_SCANS, link_training_parts, validation_shapes
+
+
+def _cad_folder(tmp_path):
+    src = tmp_path / "cad"
+    src.mkdir()
+    parts = []
+    for name, files in (("a.ply", ["a_5000.ply", "a_30000.ply"]), ("b.ply", ["b_5000.ply"]),
+                        ("c.ply", ["c_5000.ply", None])):
+        parts.append({"name": name, "files": files})
+        for f in files:
+            if f is not None:  # None: a density that failed
+                (src / f).write_bytes(b"ply")
+    split = {"seed": 18, "train": ["a.ply", "c.ply"], "val": ["b.ply"], "parts": parts}
+    (src / "split.json").write_text(json.dumps(split))
+    return src
+
+
+def test_links_only_written_files_of_training_parts(tmp_path):
+    src, dst = _cad_folder(tmp_path), tmp_path / "train"
+    assert link_training_parts(src, dst) == 3
+    assert sorted(p.name for p in dst.iterdir()) == ["a_30000.ply", "a_5000.ply", "c_5000.ply"]
+    assert (dst / "a_5000.ply").read_bytes() == b"ply"
+
+
+def test_relinking_drops_parts_that_left_the_training_list(tmp_path):
+    src, dst = _cad_folder(tmp_path), tmp_path / "train"
+    link_training_parts(src, dst)
+    split = json.loads((src / "split.json").read_text())
+    split["train"] = ["c.ply"]
+    (src / "split.json").write_text(json.dumps(split))
+    assert link_training_parts(src, dst) == 1
+    assert [p.name for p in dst.iterdir()] == ["c_5000.ply"]
+
+
+def test_validation_shapes_are_stems_of_validation_files_and_the_scans(tmp_path):
+    assert validation_shapes(_cad_folder(tmp_path)) == ["b_5000", *VAL_SCANS]
