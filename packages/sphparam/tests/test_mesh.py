@@ -137,3 +137,18 @@ def test_unique_edges_equals_the_row_unique_of_the_sorted_half_edges(seed):
 
 def test_unique_edges_of_no_face_is_empty():
     assert mesh.unique_edges(np.zeros((0, 3), dtype=np.int64)).shape == (0, 2)
+
+
+def test_half_edges_pair_the_two_sides_of_every_edge(VF):
+    """Against a loop: half-edge 3f+j runs F[f, j] -> F[f, j+1], and sorted by key the two sides are neighbours."""
+    V, F = VF
+    start, end, order, keys = mesh.half_edges(F, len(V))
+    for f in range(0, len(F), 7):
+        for j in range(3):
+            assert (start[3 * f + j], end[3 * f + j]) == (F[f, j], F[f, (j + 1) % 3])
+    assert np.all(np.diff(keys) >= 0)
+    first, second = order[0::2], order[1::2]
+    assert np.array_equal(start[first], end[second]) and np.array_equal(end[first], start[second])
+    assert np.all(first < second)  # stable: the side seen first comes first
+    E = np.stack([keys[0::2] // len(V), keys[0::2] % len(V)], axis=1)
+    assert np.array_equal(E, mesh.unique_edges(F))

@@ -7,7 +7,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import MeshTopologyError
-from .mesh import check_arrays, doublearea, signed_volume
+from .mesh import check_arrays, doublearea, half_edges, signed_volume
 
 __all__ = ["check_mesh"]
 
@@ -56,17 +56,6 @@ pass orient=True to validate_mesh to flip them
     _check_faces(V, F)
 
 
-def _edge_pairs(F: np.ndarray, n: int):
-    """Half-edges sorted by undirected key: order, sorted keys, start, end, unique keys, first, counts."""
-    start = F.reshape(-1)  # half-edge 3f+j goes F[f, j] -> F[f, j+1]
-    end = F[:, [1, 2, 0]].reshape(-1)
-    key = np.minimum(start, end) * n + np.maximum(start, end)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    uniq, first, counts = np.unique(ks, return_index=True, return_counts=True)
-    return order, ks, start, end, uniq, first, counts
-
-
 def _check_faces(V: np.ndarray, F: np.ndarray) -> None:
     n, m = V.shape[0], F.shape[0]
     used = np.zeros(n, dtype=bool)
@@ -93,7 +82,8 @@ def _check_faces(V: np.ndarray, F: np.ndarray) -> None:
     if dup:
         raise MeshTopologyError("duplicate_faces", f"{dup} faces share their vertex set with another face", count=dup)
 
-    order, ks, start, end, uniq, first, counts = _edge_pairs(F, n)
+    start, _, order, ks = half_edges(F, n)  # half-edge 3f+j goes F[f, j] -> F[f, j+1]
+    uniq, counts = np.unique(ks, return_counts=True)
     a, b = uniq // n, uniq % n
     adj = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
     ncomp, _ = connected_components(adj, directed=False)

@@ -32,6 +32,7 @@ __all__ = [
     "internal_angles",
     "signed_volume",
     "unique_edges",
+    "half_edges",
     "mean_edge_length",
     "face_adjacency",
     "vertex_adjacency",
@@ -535,6 +536,43 @@ def unique_edges(F: np.ndarray) -> np.ndarray:
     base = np.int64(E.max()) + 1  # one int64 key per edge, ordered as the rows: a 1-D unique (much faster)
     keys = np.unique(E[:, 0].astype(np.int64) * base + E[:, 1])
     return np.stack([keys // base, keys % base], axis=1)
+
+
+def half_edges(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The ``3m`` half-edges of the triangles, ordered so that the two sides of every undirected edge are adjacent.
+
+    Half-edge ``h = 3f + j`` runs from ``F[f, j]`` to ``F[f, (j + 1) % 3]``; its undirected key is
+    ``min · n + max`` of its ends.
+
+    Parameters
+    ----------
+    F : (m, 3) int64 array
+        Triangles with indices in ``0..n-1``.
+    n : int
+        Number of vertices (the key's base).
+
+    Returns
+    -------
+    start, end : (3m,) int64 arrays
+        Ends of half-edge ``h``.
+    order : (3m,) int64 array
+        Half-edges sorted by key (stable: in a closed manifold mesh ``order[0::2]`` and ``order[1::2]`` are the two
+        sides of each edge, the first-seen side first).
+    keys : (3m,) int64 array
+        The keys in that order (``key // n``, ``key % n`` are the edge's ends).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> start, end, order, keys = half_edges(np.array([[0, 1, 2], [2, 1, 3]]), 4)
+    >>> order.tolist(), keys.tolist()
+    ([0, 2, 1, 3, 4, 5], [1, 2, 6, 6, 7, 11])
+    """
+    start = F.reshape(-1).astype(np.int64)
+    end = F[:, [1, 2, 0]].reshape(-1).astype(np.int64)
+    key = np.minimum(start, end) * np.int64(n) + np.maximum(start, end)
+    order = np.argsort(key, kind="stable")
+    return start, end, order, key[order]
 
 
 def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:

@@ -139,20 +139,18 @@ def _validate_faces(faces: object) -> torch.Tensor:
 
 def _build_topology(faces: torch.Tensor) -> EdgeTopology:
     """Sort the ``3F`` half-edges by undirected key; every key must occur exactly twice, once per direction."""
+    from sphparam.mesh import half_edges  # here, as check_faces above
+
     faces = faces.clone()  # the cache must not alias a tensor the caller may edit in place
     f = faces.cpu().numpy()  # (F, 3)
     if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
         bad = int(np.flatnonzero((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0]))[0])
         raise ImdnetError(f"faces must not repeat a vertex within a face, face {bad} is {f[bad].tolist()}")
     n = int(f.max()) + 1
-    src = f.reshape(-1)  # half-edge h = 3·face + corner runs src[h] -> dst[h]
-    dst = f[:, [1, 2, 0]].reshape(-1)
-    key = np.minimum(src, dst) * n + np.maximum(src, dst)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
+    src, dst, order, ks = half_edges(f, n)  # half-edge h = 3·face + corner runs src[h] -> dst[h]
     paired = ks.size % 2 == 0 and bool(np.all(ks[0::2] == ks[1::2])) and bool(np.all(ks[1:-1:2] != ks[2::2]))
     if not paired:
-        uniq, counts = np.unique(key, return_counts=True)
+        uniq, counts = np.unique(ks, return_counts=True)
         i = int(np.flatnonzero(counts != 2)[0])
         a, b = divmod(int(uniq[i]), n)
         kind = "a boundary edge" if counts[i] == 1 else "a non-manifold edge"
