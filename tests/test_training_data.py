@@ -1,8 +1,19 @@
 """experiments/training_data.py: only training parts are linked, the validation list names the remeshed files."""
 
+import importlib
 import json
+from pathlib import Path
 
-from experiments.training_data import VAL_SCANS, link_training_parts, validation_shapes
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def td(monkeypatch):
+    """experiments.training_data, imported as `python -m` from the repository root imports it."""
+    monkeypatch.syspath_prepend(str(ROOT))
+    return importlib.import_module("experiments.training_data")
 
 
 def _cad_folder(tmp_path):
@@ -20,22 +31,22 @@ def _cad_folder(tmp_path):
     return src
 
 
-def test_links_only_written_files_of_training_parts(tmp_path):
+def test_links_only_written_files_of_training_parts(tmp_path, td):
     src, dst = _cad_folder(tmp_path), tmp_path / "train"
-    assert link_training_parts(src, dst) == 3
+    assert td.link_training_parts(src, dst) == 3
     assert sorted(p.name for p in dst.iterdir()) == ["a_30000.ply", "a_5000.ply", "c_5000.ply"]
     assert (dst / "a_5000.ply").read_bytes() == b"ply"
 
 
-def test_relinking_drops_parts_that_left_the_training_list(tmp_path):
+def test_relinking_drops_parts_that_left_the_training_list(tmp_path, td):
     src, dst = _cad_folder(tmp_path), tmp_path / "train"
-    link_training_parts(src, dst)
+    td.link_training_parts(src, dst)
     split = json.loads((src / "split.json").read_text())
     split["train"] = ["c.ply"]
     (src / "split.json").write_text(json.dumps(split))
-    assert link_training_parts(src, dst) == 1
+    assert td.link_training_parts(src, dst) == 1
     assert [p.name for p in dst.iterdir()] == ["c_5000.ply"]
 
 
-def test_validation_shapes_are_stems_of_validation_files_and_the_scans(tmp_path):
-    assert validation_shapes(_cad_folder(tmp_path)) == ["b_5000", *VAL_SCANS]
+def test_validation_shapes_are_stems_of_validation_files_and_the_scans(tmp_path, td):
+    assert td.validation_shapes(_cad_folder(tmp_path)) == ["b_5000", *td.VAL_SCANS]
