@@ -201,9 +201,11 @@ def describe(e: BaseException, repair_hint: str | None = REPAIR_HINT) -> str:
     the user-facing errors that are also RuntimeErrors, are named by their type; a topology problem that
     `imd repair` fixes (:data:`REPAIRABLE`) ends with ``repair_hint`` (None: nothing).
     """
+    from icosphere.errors import one_line
+
     if _out_of_memory(e):
         return "out of memory: the mesh is too large for this machine (decimate it first)"
-    message = " ".join(str(e).split()) or type(e).__name__
+    message = one_line(e)
     if isinstance(e, RuntimeError) and not isinstance(e, UserError):
         message = f"{type(e).__name__}: {message}"
     if repair_hint and getattr(e, "test", None) in REPAIRABLE:

@@ -9,7 +9,7 @@ caller's fault, and it is not a ``ValueError``, so no ``except ValueError`` mean
 
 from __future__ import annotations
 
-__all__ = ["IcosphereError", "InternalError"]
+__all__ = ["IcosphereError", "InternalError", "one_line"]
 
 
 class IcosphereError(ValueError):
@@ -41,3 +41,15 @@ class InternalError(RuntimeError):
     >>> issubclass(InternalError, ValueError), issubclass(InternalError, IcosphereError)
     (False, False)
     """
+
+
+def one_line(e: BaseException) -> str:
+    """The message of ``e`` on one line (runs of white space, newlines included, as one space), or its type's name
+    when it has none: how the four libraries and the CLI quote an exception inside their own messages.
+
+    Examples
+    --------
+    >>> one_line(OSError("disk\\n  full")), one_line(KeyError())
+    ('disk full', 'KeyError')
+    """
+    return " ".join(str(e).split()) or type(e).__name__

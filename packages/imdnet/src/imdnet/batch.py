@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
+from icosphere.errors import one_line
 from imdnet.errors import ImdnetError
 
 __all__ = ["EXECUTORS", "Executor", "Outcome", "check_executor", "run_jobs", "WORKER_LOST"]
@@ -287,7 +288,7 @@ def _dask(fn, jobs, workers, scheduler) -> Iterator[Outcome]:
             try:
                 client = stack.enter_context(distributed.Client(scheduler))
             except (OSError, ValueError) as e:  # unreachable, timed out, or not an address
-                raise ImdnetError(f"scheduler {scheduler}: cannot connect ({' '.join(str(e).split())})") from None
+                raise ImdnetError(f"scheduler {scheduler}: cannot connect ({one_line(e)})") from None
         live: dict = {}  # future key -> (future, job index): the tasks submitted and not yet reported
         queue = iter(enumerate(jobs))
 
@@ -314,14 +315,10 @@ def _dask(fn, jobs, workers, scheduler) -> Iterator[Outcome]:
                     if fut.status == "error":  # what fn raised (an OSError, say): as it is
                         raise
                     # cancelled (the client lost the scheduler), or the connection closed (CommClosedError)
-                    reason = getattr(e, "reason", None) or _one_line(e)
+                    reason = getattr(e, "reason", None) or one_line(e)
                     raise ImdnetError(f"{where}: connection lost or jobs cancelled while they ran ({reason}); run "
                                       "the command again to run those that did not finish") from None
                 yield Outcome(i, result)
         finally:  # the tasks not started must not go on without us (the running ones of a scheduler finish)
             with contextlib.suppress(Exception):  # a connection already lost: nothing to cancel
                 client.cancel([f for f, _ in live.values()])
-
-
-def _one_line(e: BaseException) -> str:
-    return " ".join(str(e).split()) or type(e).__name__

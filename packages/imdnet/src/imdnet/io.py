@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icosphere.errors import one_line
 from imdnet.errors import ModelFileError
 from sphparam.io import atomic_write_bytes
 
@@ -69,7 +70,7 @@ def load_weights(path) -> tuple[dict, dict]:
         meta = json.loads(header.get("__metadata__", {}).get("imdnet", "null"))
     except (SafetensorError, ValueError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ModelFileError(f"{p}: not a valid safetensors model file (truncated or corrupted: "
-                             f"{' '.join(str(e).split())})") from None
+                             f"{one_line(e)})") from None
     if not isinstance(meta, dict):
         raise ModelFileError(f"{p}: safetensors file without imdnet metadata (not an imdnet model)")
     return tensors, meta

@@ -11,6 +11,8 @@ from typing import BinaryIO
 
 import numpy as np
 
+from icosphere.errors import one_line
+
 from .errors import MeshIOError
 
 __all__ = ["MeshIOError", "load_mesh", "save_mesh", "ply_bytes", "atomic_write_bytes", "atomic_writer",
@@ -27,10 +29,6 @@ MAX_COORDINATE = 1e50
 MIN_EXTENT = 1e-50
 #: (process id, temporary file) of the atomic writes in progress, for :func:`remove_temporary_files`
 _IN_PROGRESS: set[tuple[int, str]] = set()
-
-
-def _one_line(e: BaseException) -> str:
-    return " ".join(str(e).split()) or type(e).__name__
 
 
 def _check_suffix(p: Path) -> None:
@@ -159,7 +157,7 @@ def _read_trimesh(p: Path, suffix: str) -> tuple[np.ndarray, np.ndarray]:
     try:
         mesh = trimesh.load(str(p), file_type=suffix[1:], force="mesh", process=False)
     except Exception as e:  # noqa: BLE001 - any parser failure becomes one clear line
-        raise MeshIOError(f"{p}: cannot parse {suffix[1:].upper()} file ({_one_line(e)})") from None
+        raise MeshIOError(f"{p}: cannot parse {suffix[1:].upper()} file ({one_line(e)})") from None
     V = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))))
     F = np.asarray(getattr(mesh, "faces", np.zeros((0, 3), dtype=np.int64)))
     return V, F
@@ -295,11 +293,8 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
     Raises
     ------
-    MeshIOError
-        ``path`` is a folder, or its folder does not exist.
-    OSError
-        The file cannot be written (permission, read-only or full file system): the message names ``path``,
-        not the temporary file.
+    MeshIOError, OSError
+        As :func:`atomic_writer`.
 
     Examples
     --------

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icosphere.errors import one_line
 from imdnet.errors import ImdnetError, ShapeBuildError
 from imdnet.io import atomic_write_bytes, save_npz
 
@@ -96,7 +97,7 @@ def build_shape(path, out_file, r: int = 6, seed: int = 0) -> dict:
         S = sphparam.parametrize(V, F, method=PARAMETRIZATION, seed=seed)
     except sphparam.SphparamError as e:  # MeshIOError, MeshTopologyError, ParametrizationError: the input's
         # fault, recorded as a failed shape; anything else (InternalError, a bug, an OSError) stops the build
-        raise ShapeBuildError(f"{path.name}: {' '.join(str(e).split())}") from None
+        raise ShapeBuildError(f"{path.name}: {one_line(e)}") from None
     rm = remesh(V, F, S, r)
     W = rm.weights.tocsr()
     meta = {"format": FORMAT, "source": path.name, "r": r, "seed": seed, "parametrization": PARAMETRIZATION,

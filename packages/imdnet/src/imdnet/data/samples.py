@@ -11,6 +11,7 @@ from typing import Literal, get_args
 import numpy as np
 import torch
 
+from icosphere.errors import one_line
 from imdnet.errors import ImdnetError
 
 __all__ = ["DenoisingSamples", "random_rotation", "split_shapes", "load_shape", "PARAM_SOURCES", "ParamSource"]
@@ -88,7 +89,7 @@ def _read_shape(path, read):
         raise ImdnetError(f"{path}: no such file (a shape of the dataset); rebuild it with `imd dataset build` "
                           "(a rerun builds the missing ones)") from None
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:  # JSONDecodeError is a ValueError
-        raise ImdnetError(f"{path}: not a readable shape file ({' '.join(str(e).split())[:200]}); rebuild it with "
+        raise ImdnetError(f"{path}: not a readable shape file ({one_line(e)[:200]}); rebuild it with "
                           "`imd dataset build` (a rerun rebuilds the missing ones)") from None
     finally:
         if hasattr(source, "close"):

@@ -21,6 +21,7 @@ import zipfile
 from collections import OrderedDict
 from pathlib import Path
 
+from icosphere.errors import one_line
 from imdnet.errors import ImdnetError
 from sphparam.io import atomic_write_bytes, atomic_writer
 
@@ -51,7 +52,7 @@ def read_manifest(folder) -> dict:
             raise ImdnetError(_incomplete(folder)) from None
         raise ImdnetError(f"{folder}: not a dataset folder (manifest.json missing; run `imd dataset build`)") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ImdnetError(f"{path}: unreadable manifest ({_one_line(e)})") from None
+        raise ImdnetError(f"{path}: unreadable manifest ({one_line(e)})") from None
     if not isinstance(manifest, dict) or not isinstance(manifest.get("shapes"), list):
         raise ImdnetError(f"{path}: not a dataset manifest (no list of shapes)")
     if manifest.get("storage", STORAGE) != STORAGE:
@@ -282,10 +283,6 @@ def _incomplete(folder) -> str:
             "`imd dataset pack` again")
 
 
-def _one_line(e: BaseException) -> str:
-    return " ".join(str(e).split()) or type(e).__name__
-
-
 def _archive(path: Path, stamp: tuple) -> zipfile.ZipFile:
     """The open archive ``path`` of the pack whose manifest has ``stamp`` (a new pack: opened anew)."""
     return _cached(_ARCHIVES, (os.getpid(), str(path), stamp), lambda: _shard(zipfile.ZipFile, path),
@@ -305,7 +302,7 @@ def _shard(opener, path: Path, *args):
         raise ImdnetError(f"{path}: shard missing (listed in {path.parent.parent / 'manifest.json'}): pack the "
                           "dataset again") from None
     except (zipfile.BadZipFile, OSError) as e:
-        raise ImdnetError(f"{path}: damaged shard ({_one_line(e)}): pack the dataset again") from None
+        raise ImdnetError(f"{path}: damaged shard ({one_line(e)}): pack the dataset again") from None
 
 
 def _cached(cache: OrderedDict, key: tuple, make, close):

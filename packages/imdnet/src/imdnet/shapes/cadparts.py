@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icosphere.errors import one_line
 from imdnet.errors import ImdnetError
 from sphparam.mesh import check_arrays
 
@@ -151,7 +152,7 @@ def remesh_part(V, F, n_vertices: int = 15000):
 
 def _one_line(e: BaseException, src: Path) -> str:
     """One line naming the problem, without the source folder (``split.json`` names the part already)."""
-    return " ".join(str(e).split()).replace(str(src), src.name) or type(e).__name__
+    return one_line(e).replace(str(src), src.name)
 
 
 def _sources(src: Path) -> list[dict]:
