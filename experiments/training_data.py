@@ -7,11 +7,9 @@ previous run stopped and a second run over complete data only checks it. Into ``
 
 * ``cad15k/``: the 101 CAD parts of ``../shared/data/cad`` remeshed at 15,000 vertices (`imd dataset cad`), with
   the fixed by-part split (seed 18) in its ``split.json``;
-* ``cad_multi/``: the same parts at 5,000 and 30,000 vertices (the same split: it is made from the part names);
-* ``cad_multi_train/``: links to the files of ``cad_multi`` whose part trains, so that no validation part is
-  trained at another density;
 * ``synth/``: 32 procedural shapes (`imd dataset synth 32 --seed 0 --kinds cad,limbed,lowpoly,blob`);
-* ``ds{r}/``: all of them and the shared meshes built at level r (`imd dataset build`, r = 6 by default);
+* ``ds{r}/``: both and the shared meshes built at level r (`imd dataset build`, r = 6 by default): the data that
+  ``experiments/weights/r6_finetune.safetensors`` was trained on;
 * ``val_shapes.txt``: the validation shapes for `imd train --val-shapes "$(cat DATA/val_shapes.txt)"`: the
   remeshed validation parts of ``cad15k`` and the shared meshes in :data:`VAL_SCANS`.
 
@@ -23,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -52,24 +49,6 @@ def _split(folder: Path) -> dict:
         return json.load(f)
 
 
-def link_training_parts(src: Path, dst: Path) -> int:
-    """Symlink into ``dst`` the remeshed files of ``src`` (an `imd dataset cad` folder) whose part is in its
-    split's ``train`` list; links of parts no longer trained are removed. Returns the number of links."""
-    split = _split(src)
-    train = set(split["train"])
-    dst.mkdir(parents=True, exist_ok=True)
-    wanted = {name for part in split["parts"] if part["name"] in train for name in part["files"]
-              if name and (src / name).exists()}
-    for old in dst.iterdir():
-        if old.is_symlink() and old.name not in wanted:
-            old.unlink()
-    for name in sorted(wanted):
-        link = dst / name
-        if not link.is_symlink():
-            link.symlink_to(os.path.relpath(src / name, dst))
-    return len(wanted)
-
-
 def validation_shapes(cad: Path) -> list[str]:
     """The stems of the remeshed validation parts of ``cad`` (an `imd dataset cad` folder) and :data:`VAL_SCANS`."""
     split = _split(cad)
@@ -91,14 +70,8 @@ def main(argv=None) -> None:
     data, w = args.data, str(args.workers)
     data.mkdir(parents=True, exist_ok=True)
     _imd("dataset", "cad", str(CAD), "-o", str(data / "cad15k"), "--vertices", "15000", "--workers", w)
-    _imd("dataset", "cad", str(CAD), "-o", str(data / "cad_multi"), "--vertices", "5000,30000", "--workers", w)
-    a, b = _split(data / "cad15k"), _split(data / "cad_multi")
-    if (a["seed"], sorted(a["val"])) != (b["seed"], sorted(b["val"])):
-        sys.exit("training_data: cad15k and cad_multi have different validation parts")
     _imd("dataset", "synth", *SYNTH, "-o", str(data / "synth"))
-    n = link_training_parts(data / "cad_multi", data / "cad_multi_train")
-    print(f"{n} training-part files of cad_multi linked in {data / 'cad_multi_train'}", flush=True)
-    _imd("dataset", "build", str(data / "cad15k"), str(SHARED), str(data / "synth"), str(data / "cad_multi_train"),
+    _imd("dataset", "build", str(data / "cad15k"), str(SHARED), str(data / "synth"),
          "-o", str(data / f"ds{args.level}"), "-r", str(args.level), "--workers", w)
     val = validation_shapes(data / "cad15k")
     (data / "val_shapes.txt").write_text(",".join(val) + "\n", encoding="utf-8")

@@ -1,4 +1,4 @@
-"""experiments/training_data.py: only training parts are linked, the validation list names the remeshed files."""
+"""experiments/training_data.py: the validation list names the remeshed files of the validation parts."""
 
 import importlib
 import json
@@ -29,23 +29,6 @@ def _cad_folder(tmp_path):
     split = {"seed": 18, "train": ["a.ply", "c.ply"], "val": ["b.ply"], "parts": parts}
     (src / "split.json").write_text(json.dumps(split))
     return src
-
-
-def test_links_only_written_files_of_training_parts(tmp_path, td):
-    src, dst = _cad_folder(tmp_path), tmp_path / "train"
-    assert td.link_training_parts(src, dst) == 3
-    assert sorted(p.name for p in dst.iterdir()) == ["a_30000.ply", "a_5000.ply", "c_5000.ply"]
-    assert (dst / "a_5000.ply").read_bytes() == b"ply"
-
-
-def test_relinking_drops_parts_that_left_the_training_list(tmp_path, td):
-    src, dst = _cad_folder(tmp_path), tmp_path / "train"
-    td.link_training_parts(src, dst)
-    split = json.loads((src / "split.json").read_text())
-    split["train"] = ["c.ply"]
-    (src / "split.json").write_text(json.dumps(split))
-    assert td.link_training_parts(src, dst) == 1
-    assert [p.name for p in dst.iterdir()] == ["c_5000.ply"]
 
 
 def test_validation_shapes_are_stems_of_validation_files_and_the_scans(tmp_path, td):
