@@ -9,8 +9,9 @@ through the network once (`imdnet.pipeline.denoise_mesh`, its spherical map cach
   crease family: constant widths on the normals (`SIGMA_N`, decay 1) and on the guidance (`SIGMA_G`), 1 or 2
                  rounds, each round stopped after each count of `ITERS`;
   patch family:  patch guidance only (`SIGMA_P`), 1 to 3 rounds of each count of `ITERS`;
-  polish family: the table's patch rule at b = 0.5 (σ_p 0.25, 20 iterations) for 1 or 2 rounds, then a polish of
-                 each count of `POLISH_ITERS` at each constant width of `POLISH_SIGMA_N`;
+  polish family: the patch rule of the table's row at b = 0.5 (σ_p 0.25, 20 iterations) for 1 or 2 rounds, then a
+                 polish of each count of `POLISH_ITERS` at each constant width of `POLISH_SIGMA_N`, with the
+                 network's range term at each width of `POLISH_SIGMA_G` in both;
   smooth rule:   `imdnet.guided.strength(b, "smooth")` with its stopping rule (the rows kept from the previous
                  calibration, docs/experiments.md);
 each result scored by E_θ against the clean mesh, with its residual (RMS displacement along the normals / the
@@ -67,6 +68,7 @@ STOPS = (0.8, 0.9, 1.0, 1.1, np.inf)
 THRESHOLDS = (1.0, 1.5, 1.8, 2.0, 2.5, 3.0)
 POLISH_SIGMA_N = (0.25, 0.3, 0.35, 0.4)
 POLISH_ITERS = (12, 16, 24)
+POLISH_SIGMA_G = (0.3, np.inf)  # the guidance term in the patch and polish rounds
 #: Real CAD parts of the calibration (stems of `imd dataset cad` outputs; training side of the split), a spread
 #: over the source collections.
 CALIBRATION_PARTS = (
@@ -106,12 +108,13 @@ def records(noisy, F, V, G, b):
             Y = guided_filter(Y, F, G, sigma_n=np.inf, sigma_g=np.inf, sigma_p=sp, normal_iters=k).vertices
             out[f"p,{sp},{k},{rounds}"] = score(Y)
     out["smooth"] = score(guided_filter(noisy, F, G, **strength(b, "smooth"), noise=b).vertices)
-    Y = noisy
-    for rounds in (1, 2):
-        Y = guided_filter(Y, F, G, sigma_n=np.inf, sigma_g=np.inf, sigma_p=0.25, normal_iters=20).vertices
-        for sn, k in itertools.product(POLISH_SIGMA_N, POLISH_ITERS):
-            out[f"polish,{rounds},{sn},{k}"] = score(
-                guided_filter(Y, F, G, sigma_n=sn, sigma_n_min=sn, sigma_g=np.inf, normal_iters=k).vertices)
+    for sg in POLISH_SIGMA_G:
+        Y = noisy
+        for rounds in (1, 2):
+            Y = guided_filter(Y, F, G, sigma_n=np.inf, sigma_g=sg, sigma_p=0.25, normal_iters=20).vertices
+            for sn, k in itertools.product(POLISH_SIGMA_N, POLISH_ITERS):
+                out[f"polish,{sg},{rounds},{sn},{k}"] = score(
+                    guided_filter(Y, F, G, sigma_n=sn, sigma_n_min=sn, sigma_g=sg, normal_iters=k).vertices)
     return out
 
 
@@ -131,9 +134,9 @@ def crease_rules():
     for sp, k, rounds in itertools.product(SIGMA_P, ITERS, (1, 2, 3)):
         rules[f"sigma_p {sp:g}, iters {k}, rounds {rounds}"] = lambda cell, key=f"p,{sp},{k},{rounds}": cell[key][::2]
     rules["smooth"] = lambda cell: cell["smooth"][::2]
-    for rounds, sn, k in itertools.product((1, 2), POLISH_SIGMA_N, POLISH_ITERS):
-        rules[f"sigma_p 0.25, iters 20, rounds {rounds}, polish {sn:g} x {k}"] = \
-            lambda cell, key=f"polish,{rounds},{sn},{k}": cell[key][::2]
+    for sg, rounds, sn, k in itertools.product(POLISH_SIGMA_G, (1, 2), POLISH_SIGMA_N, POLISH_ITERS):
+        rules[f"sigma_p 0.25, sigma_g {sg:g}, iters 20, rounds {rounds}, polish {sn:g} x {k}"] = \
+            lambda cell, key=f"polish,{sg},{rounds},{sn},{k}": cell[key][::2]
     return rules
 
 
@@ -143,7 +146,7 @@ def _rule_name(p) -> str:
     if p["decay"] < 1.0:
         return "smooth"
     if np.isfinite(p["sigma_p"]) and p["polish_iters"] > 0:
-        return (f"sigma_p {p['sigma_p']:g}, iters {p['normal_iters']}, rounds {p['rounds']}, "
+        return (f"sigma_p {p['sigma_p']:g}, sigma_g {p['sigma_g']:g}, iters {p['normal_iters']}, rounds {p['rounds']}, "
                 f"polish {p['polish_sigma_n']:g} x {p['polish_iters']}")
     if np.isfinite(p["sigma_p"]):
         return f"sigma_p {p['sigma_p']:g}, iters {p['normal_iters']}, rounds {p['rounds']}"

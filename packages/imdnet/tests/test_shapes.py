@@ -212,6 +212,47 @@ def test_edge_faces_lists_the_unique_edges_and_their_two_faces(shapes):
         assert f != g and {a, b} <= set(F[f].tolist()) and {a, b} <= set(F[g].tolist())
 
 
+def _with_cap():
+    """An icosphere with one cap: vertex c at the midpoint of edge (a, b) splits only one face of that edge, and
+    the zero-area face (a, b, c) closes the hole (the configuration the remesher's last clean-up removes)."""
+    import icosphere
+
+    V, F = icosphere.icosphere(1)
+    F = F.tolist()
+    a, b, x = F[0]  # face (a, b, x): the edge a -> b; its neighbour across (a, b) traverses b -> a
+    c = len(V)
+    V = np.vstack([V, 0.5 * (V[a] + V[b])])
+    F[0] = [a, c, x]
+    F += [[c, b, x], [a, b, c]]
+    return V, np.array(F), (a, b, c), len(F) - 1
+
+
+@pytest.mark.parametrize("crease", [False, True])
+def test_flatten_cap_removes_a_zero_area_face_without_changing_the_surface(crease):
+    import igl
+
+    from imdnet.shapes.isotropic import _Work
+
+    V, F, (a, b, c), cap = _with_cap()
+    with pytest.raises(sphparam.MeshTopologyError, match="degenerate"):
+        sphparam.check_mesh(V, F)
+    rank = np.zeros(len(V), dtype=np.int64)
+    feat = {(min(a, b), max(a, b))} if crease else set()
+    if crease:
+        rank[[a, b]] = 1
+    w = _Work(V, F, rank, feat)
+    assert w.flatten_cap(cap, 1e-12)
+    assert not w.flatten_cap(0, 1e-12)  # a face with area: untouched
+    W, G, rank2, feat2 = w.export()
+    sphparam.check_mesh(W, G)  # closed, manifold, outward, genus 0, nothing degenerate
+    np.testing.assert_array_equal(W, V)
+    assert igl.doublearea(W, G).sum() == pytest.approx(igl.doublearea(V, F).sum(), rel=1e-12)
+    if crease:  # the crease goes on through c
+        assert feat2 == {(min(a, c), max(a, c)), (min(b, c), max(b, c))} and rank2[c] == 1
+    else:
+        assert feat2 == set() and rank2[c] == 0
+
+
 def test_synth_dataset_resumable(tmp_path):
     calls = []
 

@@ -15,7 +15,8 @@ crease corners (vertices with one, or three and more, feature edges, or where a 
 never move and are never collapsed (except onto a corner closer than a few percent of ``L``). Crease
 chains shorter than ``2 L`` are dropped as sliver noise of boolean output. A final pass of
 Delaunay-style flips in flat and smooth regions raises the minimum angle, and a last clean-up collapses
-edges shorter than ``L / 2`` that projection onto nearby creases may have created.
+edges shorter than ``L / 2`` that projection onto nearby creases may have created and flips away the
+zero-area caps whose apex lies on a crease edge (the surface unchanged: the apex splits the crease).
 
 What it does not guarantee: a minimum angle. Features narrower than about ``L`` (two creases closer
 than one triangle) leave slivers; :func:`imdnet.shapes.cad_shape` measures the result and rejects such
@@ -35,6 +36,9 @@ from imdnet.errors import ImdnetError
 from sphparam.mesh import check_arrays, face_cross, per_face_normals, per_vertex_normals, unique_edges
 
 __all__ = ["isotropic_remesh", "feature_edges"]
+
+#: The final clean-up flips a cap away when twice its area is below this fraction of ``L²``.
+CAP_TOL = 1e-8
 
 
 def _check_closed(V, F) -> tuple[np.ndarray, np.ndarray]:
@@ -296,6 +300,40 @@ class _Work:
         self.vf[c].add(f2)
         return True
 
+    def flatten_cap(self, f: int, tol: float) -> bool:
+        """Remove the cap ``f`` (its apex on its longest edge, area below ``tol``) by flipping that edge.
+
+        With the apex ``c`` on the edge ``(a, b)``, the two new triangles ``(a, c, d)`` and ``(c, b, d)`` cover
+        the neighbour ``(b, a, d)`` exactly: the surface does not change. A crease along ``(a, b)`` goes on
+        through ``c``. Returns whether the flip was done (not when ``(c, d)`` is an edge already)."""
+        tri = self.F[f]
+        P = self.P
+        k = max(range(3), key=lambda i: _norm(_sub(P[tri[(i + 2) % 3]], P[tri[(i + 1) % 3]])))
+        c, a, b = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]  # the apex c, the edge (a, b) in this face's order
+        if _norm(_cross(_sub(P[a], P[c]), _sub(P[b], P[c]))) > tol:
+            return False
+        ab = _sub(P[b], P[a])
+        t = _dot(_sub(P[c], P[a]), ab) / max(_dot(ab, ab), 1e-300)
+        others = [g for g in self.edge_faces(a, b) if g != f]
+        if not 0.0 < t < 1.0 or len(others) != 1:
+            return False
+        g = others[0]
+        d = next(v for v in self.F[g] if v not in (a, b))
+        if d == c or d in self.nbrs(c):
+            return False
+        self.F[f] = [c, a, d]
+        self.F[g] = [c, d, b]
+        self.vf[b].discard(f)
+        self.vf[a].discard(g)
+        self.vf[c].add(g)
+        self.vf[d].add(f)
+        e = (min(a, b), max(a, b))
+        if e in self.feat:
+            self.feat.discard(e)
+            self.feat.update(((min(a, c), max(a, c)), (min(b, c), max(b, c))))
+            self.rank[c] = max(self.rank[c], 1)
+        return True
+
     def flip_candidates(self, mode: str) -> list:
         """Edges whose flip helps, judged on the current mesh in one vectorised sweep (rechecked one by one)."""
         F = np.array([f for f in self.F if f is not None], dtype=np.int64)
@@ -554,5 +592,9 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
         n_flip = _flip_edges(w, "delaunay", 0.9, rounds=1)
         if not (n_col or n_flip):
             break
+    # caps left with their apex on the opposite edge (zero area; that edge a crease, so no flip took it)
+    for f in range(len(w.F)):
+        if w.F[f] is not None:
+            w.flatten_cap(f, CAP_TOL * L * L)
     W, G, rank, feat = w.export()
     return np.ascontiguousarray(W, dtype=np.float64), np.ascontiguousarray(G, dtype=np.int64)
