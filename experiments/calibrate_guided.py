@@ -68,7 +68,7 @@ STOPS = (0.8, 0.9, 1.0, 1.1, np.inf)
 THRESHOLDS = (1.0, 1.5, 1.8, 2.0, 2.5, 3.0)
 POLISH_SIGMA_N = (0.25, 0.3, 0.35, 0.4)
 POLISH_ITERS = (12, 16, 24)
-POLISH_SIGMA_G = (0.3, np.inf)  # the guidance term in the patch and polish rounds
+POLISH_SIGMA_G = (0.3, 0.5, np.inf)  # the guidance term in the patch and polish rounds
 #: Real CAD parts of the calibration (stems of `imd dataset cad` outputs; training side of the split), a spread
 #: over the source collections.
 CALIBRATION_PARTS = (

@@ -56,8 +56,9 @@ __all__ = ["face_guidance", "estimate_noise", "offset_ratio", "strength", "guide
 #: widths through ``1 / width²`` and ``stop`` through ``1 / stop``, so that a term fades out towards a row where
 #: it is ``inf``; the counts rounded); ``stop`` is the stopping rule's ratio (``inf``: no stopping rule).
 #: ``"crease"``: piecewise smooth parts with sharp creases (CAD): narrow constant widths at low noise, patch
-#: guidance at high noise, then a polish with a constant narrow width. ``"smooth"``: scans and organic shapes:
-#: wide widths that narrow, stopped once the vertices have moved about the noise.
+#: guidance at high noise (with a wide range term on the network's field), then a polish with a constant narrow
+#: width. ``"smooth"``: scans and organic shapes: wide widths that narrow, stopped once the vertices have moved
+#: about the noise.
 #: :func:`adaptive_filter` picks the table from the result. Calibrated with ``experiments/calibrate_guided.py`` on
 #: shapes that no evaluation uses (4 shared training meshes, procedural CAD parts, 10 real CAD parts of the
 #: training split).
@@ -65,7 +66,7 @@ STRENGTH_TABLE = {
     "crease": np.array([
         [0.1, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0, 0.3, 0],
         [0.2, 0.25, 1.0, 0.3, np.inf, 20, 2, 1.0, 0.3, 0],
-        [0.5, np.inf, 1.0, np.inf, 0.25, 20, 2, np.inf, 0.3, 12],
+        [0.5, np.inf, 1.0, 0.5, 0.25, 20, 2, np.inf, 0.3, 12],
     ]),
     "smooth": np.array([
         [0.1, 0.7, 0.90, 0.25, np.inf, 64, 1, 0.95, np.inf, 0],
@@ -217,8 +218,8 @@ def strength(b: float, content: str = "crease") -> dict:
     --------
     >>> sorted(strength(0.1))
     ['decay', 'normal_iters', 'polish_iters', 'polish_sigma_n', 'rounds', 'sigma_g', 'sigma_n', 'sigma_p', 'stop']
-    >>> strength(0.5)["sigma_g"], strength(0.5)["sigma_p"]  # at high noise: patch guidance, not the network's
-    (inf, 0.25)
+    >>> strength(0.5)["sigma_g"], strength(0.5)["sigma_p"]  # at high noise: patch guidance, a wide network term
+    (0.5, 0.25)
     """
     if isinstance(b, bool) or not isinstance(b, (int, float, np.integer, np.floating)) or not np.isfinite(b) \
             or b < 0:

@@ -301,11 +301,13 @@ class _Work:
         return True
 
     def flatten_cap(self, f: int, tol: float) -> bool:
-        """Remove the cap ``f`` (its apex on its longest edge, area below ``tol``) by flipping that edge.
+        """Remove the cap ``f`` (twice its area at most ``tol``, its apex inside its longest edge) by flipping
+        that edge.
 
-        With the apex ``c`` on the edge ``(a, b)``, the two new triangles ``(a, c, d)`` and ``(c, b, d)`` cover
-        the neighbour ``(b, a, d)`` exactly: the surface does not change. A crease along ``(a, b)`` goes on
-        through ``c``. Returns whether the flip was done (not when ``(c, d)`` is an edge already)."""
+        With the apex ``c`` on the edge ``(a, b)`` and ``(b, a, d)`` the face across it, the two new triangles
+        ``(c, a, d)`` and ``(b, c, d)`` cover that face exactly: the surface does not change. A crease along
+        ``(a, b)`` goes on through ``c``. Returns whether the flip was done (not when ``(c, d)`` is an edge
+        already)."""
         tri = self.F[f]
         P = self.P
         k = max(range(3), key=lambda i: _norm(_sub(P[tri[(i + 2) % 3]], P[tri[(i + 1) % 3]])))
