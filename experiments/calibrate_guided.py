@@ -4,7 +4,8 @@ Only shapes that no evaluation uses: the default model's training shared meshes 
 bumpy_cube; procedural CAD parts `cad_shape(2001..)` (`experiments/eval_guided.py` scores seeds 1001..); and, with
 --real-cad DIR (a folder made by `imd dataset cad`), the real CAD parts of `CALIBRATION_PARTS`, all on the
 *training* side of its split. For every shape and noise level b (the noise of `imd bench`) the noisy copy goes
-through the network once (`imdnet.pipeline.denoise_mesh`, its spherical map cached with --cache); then
+through the network (the shipped default model, or --model) once (`imdnet.pipeline.denoise_mesh`, its
+spherical map cached with --cache); then
 `imdnet.guided.guided_filter` runs with the network's face guidance for
   crease family: constant widths on the normals (`SIGMA_N`, decay 1) and on the guidance (`SIGMA_G`), 1 or 2
                  rounds, each round stopped after each count of `ITERS`;
@@ -28,7 +29,8 @@ procedural CAD, real CAD):
   at b) for thresholds on the median angle of the crease result.
 
 Usage (from the repository root): python -m experiments.calibrate_guided --records FILE [--levels 0.1,0.2,0.5]
-           [--shapes a,b] [--cad 4] [--cad-vertices 15000] [--real-cad DIR] [--cache DIR]
+           [--shapes a,b] [--cad 4] [--cad-vertices 15000] [--real-cad DIR] [--cache DIR] [--model FILE]
+(the records hold one model's cells: give each model its own FILE)
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from experiments._shared import SHARED, noisy_map
 from experiments.eval_guided import normalised
 from imdnet.baselines import bilateral_normal_filter, guided_normal_filter
 from imdnet.benchmark import noisy_copy
+from imdnet.checkpoint import load_model, model_parametrization
 from imdnet.guided import (
     STRENGTH_TABLE,
     estimate_noise,
@@ -54,7 +57,7 @@ from imdnet.guided import (
     strength,
 )
 from imdnet.metrics import angular_error
-from imdnet.pipeline import denoise_mesh
+from imdnet.pipeline import DEFAULT_MODEL, denoise_mesh
 from imdnet.shapes import cad_shape
 from sphparam import validate_mesh
 from sphparam.io import load_mesh
@@ -193,7 +196,10 @@ def main():
     ap.add_argument("--cad-vertices", type=int, default=15000)
     ap.add_argument("--real-cad", default="", help="folder made by `imd dataset cad`")
     ap.add_argument("--cache", default="")
+    ap.add_argument("--model", default=str(DEFAULT_MODEL), help="model file whose field guides the filter")
     args = ap.parse_args()
+    model, info = load_model(args.model)
+    method = model_parametrization(info)  # the map `imd denoise` would make for this model
     cache = Path(args.cache) if args.cache else None
     path = Path(args.records)
     store = json.loads(path.read_text()) if path.exists() else {}
@@ -208,7 +214,8 @@ def main():
         V = normalised(V)
         for b in todo:
             noisy = noisy_copy(V, F, b, 0, name)
-            res = denoise_mesh(noisy, F, parametrization=noisy_map(name, noisy, F, b, 0, cache), refine=0)
+            res = denoise_mesh(noisy, F, model, parametrization=noisy_map(name, noisy, F, b, 0, cache, method),
+                               refine=0)
             G = face_guidance(res.parametrization, F, res.r, per_vertex_normals(res.icosphere_vertices,
                                                                             res.icosphere_faces))
             cell = records(noisy, F, V, G, estimate_noise(noisy, F))
