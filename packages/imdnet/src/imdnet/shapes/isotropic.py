@@ -292,13 +292,18 @@ class _Work:
         ns = tuple(x / ks for x in nsum)
         if _dot(m1, ns) <= min_dot * l1 or _dot(m2, ns) <= min_dot * l2 or _dot(m1, m2) <= min_dot * l1 * l2:
             return False
+        self._flip(f1, f2, a, b, c, d)
+        return True
+
+    def _flip(self, f1: int, f2: int, a: int, b: int, c: int, d: int) -> None:
+        """Replace the faces ``f1 = (a, b, c)`` and ``f2 = (b, a, d)`` (any rotation) by ``(c, a, d)`` and
+        ``(d, b, c)``: the edge ``(a, b)`` becomes ``(c, d)``."""
         self.F[f1] = [c, a, d]
         self.F[f2] = [d, b, c]
         self.vf[b].discard(f1)
         self.vf[a].discard(f2)
         self.vf[d].add(f1)
         self.vf[c].add(f2)
-        return True
 
     def flatten_cap(self, f: int, tol: float) -> bool:
         """Remove the cap ``f`` (twice its area at most ``tol``, its apex inside its longest edge) by flipping
@@ -323,12 +328,7 @@ class _Work:
         d = next(v for v in self.F[g] if v not in (a, b))
         if d == c or d in self.nbrs(c):
             return False
-        self.F[f] = [c, a, d]
-        self.F[g] = [c, d, b]
-        self.vf[b].discard(f)
-        self.vf[a].discard(g)
-        self.vf[c].add(g)
-        self.vf[d].add(f)
+        self._flip(f, g, a, b, c, d)
         e = (min(a, b), max(a, b))
         if e in self.feat:
             self.feat.discard(e)
@@ -595,8 +595,9 @@ def isotropic_remesh(V, F, target_edge: float, *, iterations: int = 6, feature_a
         if not (n_col or n_flip):
             break
     # caps left with their apex on the opposite edge (zero area; that edge a crease, so no flip took it)
-    for f in range(len(w.F)):
-        if w.F[f] is not None:
-            w.flatten_cap(f, CAP_TOL * L * L)
+    ids = np.array([f for f, tri in enumerate(w.F) if tri is not None], dtype=np.int64)
+    cross = face_cross(np.array(w.P, dtype=np.float64), np.array([w.F[f] for f in ids], dtype=np.int64))
+    for f in ids[np.linalg.norm(cross, axis=1) <= CAP_TOL * L * L].tolist():
+        w.flatten_cap(f, CAP_TOL * L * L)
     W, G, rank, feat = w.export()
     return np.ascontiguousarray(W, dtype=np.float64), np.ascontiguousarray(G, dtype=np.int64)
